@@ -1,0 +1,2 @@
+kind: uniform
+size: 20000               # replay memory (Table 2)

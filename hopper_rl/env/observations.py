@@ -1,0 +1,65 @@
+"""What the agent sees of a cell, selectable by ``env.observation``.
+
+Every encoding is a fixed table ``(H * W, D)`` computed once, so observing a batch of rovers is one
+gather. Encodings:
+
+- ``vertices`` (the paper, §3.2): the four corner coordinates of the current cell,
+  ``(x, y), (x+1, y), (x, y+1), (x+1, y+1)``, each scaled to ``[-1, 1]`` by the map size: 8 numbers.
+  (They carry no more than the cell's position; the paper's choice, kept for fidelity.)
+- ``onehot``: the cell as a one-hot vector of length ``H * W`` (a tabular agent in network form).
+- ``patch``: the level differences to the ``(2r+1)^2`` cells around the rover, clipped to
+  ``[-2, 2]`` and halved (a difference of 2 is already a hazard; off-map cells read as 2), plus the
+  rover's position and the offset to the goal, both scaled by the map size. Depends only on local
+  shape and the goal direction, so a policy trained on one map can be run on another.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hopper_rl.errors import HopperError
+from hopper_rl.terrain import Terrain
+
+OBSERVATIONS = ("vertices", "onehot", "patch")
+
+
+def _vertices(terrain: Terrain) -> np.ndarray:
+    h, w = terrain.levels.shape
+    ys, xs = np.divmod(np.arange(h * w), w)
+    corners = []
+    for cx, cy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        corners += [2.0 * (xs + cx) / w - 1.0, 2.0 * (ys + cy) / h - 1.0]
+    return np.stack(corners, axis=1)
+
+
+def _onehot(terrain: Terrain) -> np.ndarray:
+    return np.eye(terrain.levels.size)
+
+
+def _patch(terrain: Terrain, radius: int) -> np.ndarray:
+    h, w = terrain.levels.shape
+    pad = np.pad(terrain.levels.astype(np.float64), radius, constant_values=np.inf)
+    ys, xs = np.divmod(np.arange(h * w), w)
+    offsets = [(dx, dy) for dy in range(-radius, radius + 1) for dx in range(-radius, radius + 1)]
+    here = terrain.levels.reshape(-1).astype(np.float64)
+    diffs = np.stack([pad[ys + radius + dy, xs + radius + dx] - here for dx, dy in offsets], 1)
+    diffs = np.clip(diffs, -2.0, 2.0) / 2.0  # inf (off map) clips to 2: impassable
+    gx, gy = terrain.goal
+    scale = float(max(h, w))
+    position = np.stack([xs / scale, ys / scale, (gx - xs) / scale, (gy - ys) / scale], axis=1)
+    return np.concatenate([diffs, position], axis=1)
+
+
+def observation_table(terrain: Terrain, kind: str = "vertices", patch_radius: int = 2) -> np.ndarray:
+    """The ``(H * W, D)`` float32 table of observations for every cell."""
+    if kind == "vertices":
+        table = _vertices(terrain)
+    elif kind == "onehot":
+        table = _onehot(terrain)
+    elif kind == "patch":
+        if patch_radius < 1:
+            raise HopperError(f"env.patch_radius must be >= 1, got {patch_radius}")
+        table = _patch(terrain, patch_radius)
+    else:
+        raise HopperError(f"env.observation must be one of {OBSERVATIONS}, got {kind!r}")
+    return table.astype(np.float32)

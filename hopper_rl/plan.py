@@ -1,0 +1,44 @@
+"""``python -m hopper_rl.plan``: the exact optimum for a configured terrain and rewards, as JSON.
+
+Same config tree as ``hopper_rl.run``, so every terrain/env/agent override applies::
+
+    python -m hopper_rl.plan terrain=file terrain.path=map.csv terrain.start=[0,0] \
+        terrain.goal=[5,5] env.reward.hop=-0.2 agent.gamma=0.95
+
+Prints ``{"reachable", "min_energy": {"energy", "steps", "moves", "path"},
+"discounted": {"value", "reaches_goal", "path"}}`` with paths from start to goal inclusive. An
+unreachable goal is an error (exit 2), as is any malformed input.
+"""
+
+from __future__ import annotations
+
+import json
+
+import hydra
+from omegaconf import DictConfig
+
+from hopper_rl.env import make_rewards
+from hopper_rl.errors import HopperError, exit_on_error
+from hopper_rl.oracle import solve
+from hopper_rl.terrain import make_terrain
+
+
+def plan(cfg: DictConfig) -> dict:
+    terrain = make_terrain(cfg.terrain)
+    result = solve(terrain, make_rewards(cfg.env.reward), float(cfg.agent.gamma), str(cfg.env.off_map))
+    if not result.reachable:
+        raise HopperError(
+            f"goal {list(terrain.goal)} is unreachable from start {list(terrain.start)} "
+            "by walking, rolling and hopping"
+        )
+    return result.to_json()
+
+
+@hydra.main(config_path="../conf", config_name="plan", version_base="1.3")
+@exit_on_error
+def main(cfg: DictConfig) -> None:
+    print(json.dumps(plan(cfg)))
+
+
+if __name__ == "__main__":
+    main()
