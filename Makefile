@@ -2,10 +2,10 @@
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
-EXTRAS ?= dev,sweep,analysis
+EXTRAS ?= dev,sweep,analysis,peers,browser
 ARGS   ?=
 
-.PHONY: setup run test lint bench clean
+.PHONY: setup run test test-browser test-slow lint bench clean
 
 # The venv is (re)built whenever pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -22,6 +22,14 @@ run: setup
 test: setup
 	$(PY) -m ruff check .
 	$(PY) -m pytest $(ARGS)
+
+# End-to-end check in a real headless Chromium (needs Debian's chromium: apt-get install -y chromium)
+test-browser: setup
+	$(PY) -m pytest -m browser $(ARGS)
+
+# Long learning checks
+test-slow: setup
+	$(PY) -m pytest -m slow $(ARGS)
 
 lint: setup
 	$(PY) -m ruff check .

@@ -1,9 +1,9 @@
 # The one config tree behind every entry point (run, plan, evaluate).
 defaults:
+  - _self_                    # first: these are defaults that groups (e.g. agent=fast) may override
   - terrain: discrete
-  - agent: double_dueling
   - replay: prioritized
-  - _self_
+  - agent: double_dueling     # after replay: an agent (e.g. agent=fast) may choose its replay
 
 seed: 0
 threads: 1          # torch threads; 1 is ~18x faster than 2 for these tiny networks on 2 cores
@@ -22,3 +22,37 @@ env:
     hop: -0.1
     goal: 10.0
     hazard: -5.0
+
+collector:
+  total_frames: 30000       # env frames (all rovers together) for the whole run
+  steps_per_batch: 1        # env steps per collected batch; a batch is num_envs * steps_per_batch frames
+
+eval:
+  every_frames: 1000        # greedy-path evaluation period (frames)
+  stop_when_stable: 0       # stop once the greedy path reached the goal and stayed the same for this many evaluations (0: never)
+
+record:
+  mode: save                # off | save | spawn | connect | serve
+  path: recording.rrd       # in the run directory
+  trajectory_every: 10      # record every k-th training episode's trajectory
+  flush_every: 500          # episode rows per send_columns batch
+  connect_url: rerun+http://127.0.0.1:9876/proxy
+  serve_port: 9090
+
+checkpoint:
+  every_frames: 0           # also save checkpoint.pt periodically (0: only at the end)
+
+progress: true              # a progress bar on stderr
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    config:
+      override_dirname:
+        kv_sep: "="
+        item_sep: ","
+        exclude_keys: [hydra.run.dir, hydra.sweep.dir, progress]

@@ -5,7 +5,12 @@ dueling: false            # dueling head Q = V + A - mean(A) (Eq. 14-15)
 gamma: 0.9
 hidden: [15, 15]          # fully connected layers of 15 ReLU units
 activation: relu
+bias: true                # bias in the output layer
+table: false              # a Q table instead of a network (needs env.observation=index)
+table_init: 0.0           # its initial Q-values
 loss: l2
+loss_reduction: mean      # mean | sum over the minibatch
+dedup_weights: false      # weight transitions by 1 / copies of their (cell, action) in the minibatch
 optimizer: rmsprop
 lr: 0.0025
 batch_size: 32
@@ -15,4 +20,6 @@ eps_anneal_steps: 3600    # ... over this many learning steps (0.9 / 0.00025, §
 target_update_interval: 300   # copy the evaluation net into the target net every N learning steps
 learning_starts: 200      # frames collected before the first learning step
 updates_per_batch: 1      # learning steps per collected batch (batch = env.num_envs frames)
-n_step: 1
+# The reward the agent learns from; null: the environment's reward (the paper). Metrics, the
+# greedy path's score and the oracle always use the environment's reward (env.reward).
+learning_reward: null

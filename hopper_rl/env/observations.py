@@ -7,6 +7,8 @@ gather. Encodings:
   ``(x, y), (x+1, y), (x, y+1), (x+1, y+1)``, each scaled to ``[-1, 1]`` by the map size: 8 numbers.
   (They carry no more than the cell's position; the paper's choice, kept for fidelity.)
 - ``onehot``: the cell as a one-hot vector of length ``H * W`` (a tabular agent in network form).
+- ``index``: the flat cell index ``y * W + x`` as one number, for a Q table (``agent.table``);
+  one float per frame in the replay memory instead of ``H * W`` for ``onehot``.
 - ``patch``: the level differences to the ``(2r+1)^2`` cells around the rover, clipped to
   ``[-2, 2]`` and halved (a difference of 2 is already a hazard; off-map cells read as 2), plus the
   rover's position and the offset to the goal, both scaled by the map size. Depends only on local
@@ -20,7 +22,7 @@ import numpy as np
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 
-OBSERVATIONS = ("vertices", "onehot", "patch")
+OBSERVATIONS = ("vertices", "onehot", "patch", "index")
 
 
 def _vertices(terrain: Terrain) -> np.ndarray:
@@ -56,6 +58,8 @@ def observation_table(terrain: Terrain, kind: str = "vertices", patch_radius: in
         table = _vertices(terrain)
     elif kind == "onehot":
         table = _onehot(terrain)
+    elif kind == "index":
+        table = np.arange(terrain.levels.size, dtype=np.float64)[:, None]
     elif kind == "patch":
         if patch_radius < 1:
             raise HopperError(f"env.patch_radius must be >= 1, got {patch_radius}")

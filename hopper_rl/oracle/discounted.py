@@ -40,7 +40,8 @@ def value_iteration(model: Model, gamma: float, max_iterations: int | None = Non
     goal = model.terrain.index(model.terrain.goal)
     cont = np.where(model.terminal, 0.0, gamma)
     v = np.zeros(n)
-    limit = max_iterations or (100_000 if gamma < 1 else 4 * n + 10)
+    # γ = 1 with step costs converges once wandering values sink to the hazard floor: allow many sweeps
+    limit = max_iterations or 200_000
     for it in range(1, limit + 1):  # noqa: B007 (it is reported)
         q = model.reward + cont * v[model.next_state]
         new_v = q.max(axis=1)

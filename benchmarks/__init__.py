@@ -1,0 +1,1 @@
+"""Benchmarks (not tests): env speed, training speed, agents against peers."""

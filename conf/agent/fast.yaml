@@ -1,0 +1,48 @@
+# @package _global_
+# agent=fast: the DQN family tuned for the mission's objective (minimum energy, ties -> fewest
+# steps), not the paper's. Many rovers from random start cells (exploring starts), a one-hot cell
+# input, γ = 1 with a tiny step cost, large batches, and a stopping rule once the greedy path has
+# been stable for several evaluations. The oracle only scores it.
+defaults:
+  - override /replay: uniform
+
+agent:
+  name: fast
+  double: true
+  dueling: false
+  gamma: 1.0
+  table: true             # a Q table on the cell index (tabular Q-learning in DQN form) ...
+  table_init: -10.0       # ... starting pessimistic (at the hazard reward): values rise from the goal out
+  hidden: []
+  activation: relu
+  bias: false
+  loss: l2
+  loss_reduction: sum     # with SGD and dedup_weights each sampled entry moves 2 * lr * (target - Q) ...
+  dedup_weights: true     # ... (duplicates in a minibatch averaged): tabular Q-learning, step size 2 * lr
+  optimizer: sgd
+  lr: 0.5
+  batch_size: 256
+  eps_init: 1.0
+  eps_end: 0.05
+  eps_anneal_steps: 500
+  target_update_interval: 2
+  learning_starts: 1000
+  updates_per_batch: 8
+  learning_reward:         # per move: move_scale * env move reward - step_cost; goal/hazard as given
+    move_scale: 20.0        # a roll costs 1, a hop 2 ...
+    step_cost: 0.02         # ... and every step 0.02: fewer steps win only among equal energies
+    goal: 0.0               # with γ = 1 the value is minus the cost to go
+    hazard: -10.0           # worse than any route
+
+env:
+  num_envs: 64
+  start_mode: random
+  observation: index
+  max_steps: 200
+
+collector:
+  total_frames: 1000000
+
+eval:
+  every_frames: 4096
+  stop_when_stable: 3

@@ -1,0 +1,15 @@
+# python -m hopper_rl.evaluate checkpoint=RUN_DIR/checkpoint.pt [terrain=... overrides]
+# Rolls out the checkpoint's greedy policy. Without terrain overrides it uses the terrain the
+# checkpoint was trained on; with them, the composed terrain (a pre-trained policy on a new map).
+defaults:
+  - config
+  - override hydra/hydra_logging: disabled
+  - override hydra/job_logging: disabled
+  - _self_
+
+checkpoint: null
+
+hydra:
+  output_subdir: null
+  run:
+    dir: .

@@ -1,0 +1,10 @@
+"""Agents: Q networks, replay memories and the DQN family's loss, built from TorchRL parts.
+Factories are named after their config groups: ``agent`` -> :func:`make_actor` / :func:`make_loss`,
+``replay`` -> :func:`make_replay`."""
+
+from hopper_rl.agents.loss import TargetValues, make_loss, make_optimizer
+from hopper_rl.agents.networks import make_actor, make_qnet
+from hopper_rl.agents.replay import anneal_beta, is_prioritized, make_replay
+
+__all__ = ["anneal_beta", "is_prioritized", "make_actor", "make_loss", "make_optimizer", "make_qnet",
+           "make_replay", "TargetValues"]

@@ -1,0 +1,52 @@
+"""Replay memories (``conf/replay``): uniform, or prioritized on TorchRL's C++ sum tree (Eq. 16-17).
+
+There is no fallback: if TorchRL's sum tree cannot load (an ABI mismatch between torch and
+torchrl), building the prioritized memory raises instead of quietly sampling uniformly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer, TensorDictReplayBuffer
+
+from hopper_rl.errors import HopperError
+
+PRIORITY_KEY = "td_error"
+
+
+def make_replay(replay: Any, batch_size: int, seed: int | None = None) -> TensorDictReplayBuffer:
+    size = int(replay.size)
+    if size < 1:
+        raise HopperError(f"replay.size must be >= 1, got {size}")
+    if batch_size < 1 or batch_size > size:
+        raise HopperError(f"agent.batch_size must be in 1..replay.size ({size}), got {batch_size}")
+    storage = LazyTensorStorage(size)
+    if replay.kind == "uniform":
+        buffer = TensorDictReplayBuffer(storage=storage, batch_size=batch_size)
+    elif replay.kind == "prioritized":
+        if not 0 <= float(replay.alpha) <= 1 or float(replay.beta) < 0:
+            raise HopperError("replay.alpha must be in [0, 1] and replay.beta >= 0")
+        buffer = TensorDictPrioritizedReplayBuffer(
+            alpha=float(replay.alpha), beta=float(replay.beta), eps=float(replay.eps),
+            storage=storage, batch_size=batch_size, priority_key=PRIORITY_KEY,
+        )
+    else:
+        raise HopperError(f"replay.kind must be 'uniform' or 'prioritized', got {replay.kind!r}")
+    if seed is not None:
+        buffer.set_rng(torch.Generator().manual_seed(int(seed)))
+    return buffer
+
+
+def is_prioritized(buffer: TensorDictReplayBuffer) -> bool:
+    return isinstance(buffer, TensorDictPrioritizedReplayBuffer)
+
+
+def anneal_beta(buffer: TensorDictReplayBuffer, replay: Any, frames: int, total_frames: int) -> float:
+    """Linear β schedule for importance-sampling weights: ``beta`` -> ``beta_end``."""
+    horizon = replay.beta_anneal_frames or total_frames
+    frac = min(1.0, frames / max(1, int(horizon)))
+    beta = float(replay.beta) + frac * (float(replay.beta_end) - float(replay.beta))
+    buffer.sampler.beta = beta
+    return beta
