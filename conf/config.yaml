@@ -30,6 +30,7 @@ collector:
 eval:
   every_frames: 1000        # greedy-path evaluation period (frames)
   stop_when_stable: 0       # stop once the greedy path reached the goal and stayed the same for this many evaluations (0: never)
+  value_tol: null           # ... and, if set, the start cell's value (max_a Q) moved no more than this between them
 
 record:
   mode: save                # off | save | spawn | connect | serve

@@ -21,7 +21,7 @@ from hopper_rl.errors import HopperError, exit_on_error
 from hopper_rl.oracle import solve
 from hopper_rl.terrain import make_terrain
 from hopper_rl.train.checkpoint import load_checkpoint, terrain_from_state
-from hopper_rl.train.evaluation import greedy_rollout
+from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
 
 
 def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
@@ -42,7 +42,7 @@ def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
     except (RuntimeError, KeyError) as exc:
         raise HopperError(f"checkpoint's network does not match its agent config: {exc}".split("\n")[0]) from None
     gamma = float(trained.agent.gamma)
-    greedy = greedy_rollout(qnet, env, gamma)
+    greedy = greedy_rollout(greedy_q_table(qnet, env), env, gamma)
     plan = solve(terrain, make_rewards(trained.env.reward), gamma, str(trained.env.off_map))
     oracle = None if not plan.reachable else {
         "min_energy": plan.min_energy.energy, "min_energy_steps": plan.min_energy.steps,

@@ -43,15 +43,24 @@ def near(img: np.ndarray, colour, tol: int) -> np.ndarray:
     return (np.abs(img[..., :3].astype(np.int16) - np.asarray(colour, np.int16)) <= tol).all(axis=-1)
 
 
+REAL_RUN = ["agent=fast", "terrain=discrete", "terrain.perturb.percent=2"]
+
+
 def test_recording_renders_in_web_viewer(tmp_path, viewer_assets):
-    from browser.fake_run import fake_run, fake_terrain
     from browser.viewer import screenshot_rrd
+    from conftest import run_module
+    from helpers import compose_cfg
     from PIL import Image
 
     from hopper_rl.record.colours import SEA_LEVEL, level_colours
     from hopper_rl.record.rerun_recorder import METRICS
+    from hopper_rl.terrain import make_terrain
 
-    rrd = fake_run(tmp_path / "run")
+    # a real training run, recorded as every run is
+    run_dir = tmp_path / "run"
+    r = run_module("hopper_rl.run", *REAL_RUN, f"hydra.run.dir={run_dir}", "progress=false")
+    assert r.returncode == 0, r.stderr[-2000:]
+    rrd = run_dir / "recording.rrd"
     png = tmp_path / "viewer.png"
     info = screenshot_rrd(rrd, png, viewer_assets)
     assert info["stable"], f"the viewer never settled: {info}"
@@ -61,7 +70,7 @@ def test_recording_renders_in_web_viewer(tmp_path, viewer_assets):
     h, w, _ = img.shape
     # The 2-D map (30 x 30 cells, mostly sea level) fills a few hundred pixels square: a loading
     # or error page has none of its light green, and no warm plateau colours.
-    terrain = fake_terrain()
+    terrain = make_terrain(compose_cfg(*REAL_RUN).terrain)
     warm_colours = np.unique(level_colours(terrain.levels)[terrain.levels > 0], axis=0)
     sea = int(near(img, SEA_LEVEL, 6).sum())
     warm = int(sum(near(img, c, 6).sum() for c in warm_colours))

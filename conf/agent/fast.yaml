@@ -6,13 +6,16 @@
 defaults:
   - override /replay: uniform
 
+replay:
+  size: 500000              # every transition seen stays available: rare ones carry the better routes
+
 agent:
   name: fast
   double: true
   dueling: false
   gamma: 1.0
   table: true             # a Q table on the cell index (tabular Q-learning in DQN form) ...
-  table_init: -10.0       # ... starting pessimistic (at the hazard reward): values rise from the goal out
+  table_init: -1000.0     # ... starting pessimistic (at the hazard reward): values rise from the goal out
   hidden: []
   activation: relu
   bias: false
@@ -23,7 +26,7 @@ agent:
   lr: 0.5
   batch_size: 256
   eps_init: 1.0
-  eps_end: 0.05
+  eps_end: 0.2             # Q-learning is off-policy: exploring more costs the greedy path nothing
   eps_anneal_steps: 500
   target_update_interval: 2
   learning_starts: 1000
@@ -32,13 +35,13 @@ agent:
     move_scale: 20.0        # a roll costs 1, a hop 2 ...
     step_cost: 0.02         # ... and every step 0.02: fewer steps win only among equal energies
     goal: 0.0               # with γ = 1 the value is minus the cost to go
-    hazard: -10.0           # worse than any route
+    hazard: -1000.0         # worse than any route (a route would need energy 50, 500 hops, to cost more)
 
 env:
   num_envs: 64
   start_mode: random
   observation: index
-  max_steps: 200
+  max_steps: 100
 
 collector:
   total_frames: 1000000
@@ -46,3 +49,4 @@ collector:
 eval:
   every_frames: 4096
   stop_when_stable: 3
+  value_tol: 0.001

@@ -29,12 +29,12 @@ def greedy_q_table(qnet: torch.nn.Module, env: HopperEnv) -> torch.Tensor:
     return qnet(env.observations)
 
 
-@torch.no_grad()
-def greedy_rollout(qnet: torch.nn.Module, env: HopperEnv, gamma: float,
+def greedy_rollout(q_table: torch.Tensor, env: HopperEnv, gamma: float,
                    max_steps: int | None = None) -> GreedyResult:
-    """Follow argmax-Q from the start cell until a terminal move, the step cap, or a cell seen
-    before (a deterministic policy that revisits a cell loops for ever)."""
-    policy = greedy_q_table(qnet, env).argmax(dim=-1).tolist()
+    """Follow argmax-Q (``q_table``: :func:`greedy_q_table`) from the start cell until a terminal
+    move, the step cap, or a cell seen before (a deterministic policy that revisits a cell loops
+    for ever). Scored with ``env``'s own rewards."""
+    policy = q_table.argmax(dim=-1).tolist()
     table, terrain = env.table, env.terrain
     s = terrain.index(terrain.start)
     seen, path = {s}, [terrain.start]

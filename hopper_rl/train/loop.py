@@ -45,7 +45,7 @@ from hopper_rl.oracle import solve
 from hopper_rl.record import make_recorder
 from hopper_rl.terrain import make_terrain
 from hopper_rl.train.checkpoint import FORMAT, atomic_save, terrain_state
-from hopper_rl.train.evaluation import greedy_rollout
+from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
 from hopper_rl.train.metrics import EPISODE_FIELDS, EVAL_FIELDS, Convergence, CsvLog, EpisodeTracker
 
 
@@ -123,6 +123,13 @@ def weight_duplicates(sample: TensorDictBase, width: int) -> None:
     sample.set("priority_weight", weight)
 
 
+def value_change(old: torch.Tensor | None, new: torch.Tensor, start: int) -> float:
+    """Change of the start cell's value (max_a Q) between two evaluations. With a pessimistic Q
+    table it rises whenever a better route's values reach the start, so a path that stays put
+    while it is still rising has not settled."""
+    return math.inf if old is None else float((new[start] - old[start]).abs())
+
+
 def write_json(path: Path, data: Any) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2) + "\n")
@@ -189,14 +196,20 @@ def train(cfg: DictConfig, run_dir: Path, run_name: str = "run") -> dict:
     stopped_early = False
     t0 = time.perf_counter()
 
+    values: torch.Tensor | None = None  # V = max_a Q per cell at the last evaluation
+
     def evaluate() -> None:
-        nonlocal greedy
-        greedy = greedy_rollout(qnet, env, gamma)
+        nonlocal greedy, values
+        q_table = greedy_q_table(qnet, env)
+        greedy = greedy_rollout(q_table, env, gamma)
+        new_values = q_table.max(-1).values
+        change = value_change(values, new_values, terrain.index(terrain.start))
+        values = new_values
         gap = None if greedy.energy is None else round(greedy.energy - plan.min_energy.energy, 9)
         row = {"episode": tracker.episodes, "frames": frames, "seconds": round(time.perf_counter() - t0, 3),
                "reached": int(greedy.reached), "energy": greedy.energy, "steps": greedy.steps,
                "discounted_return": greedy.discounted_return, "energy_gap": gap,
-               "path": json.dumps([list(c) for c in greedy.path])}
+               "value_change": change, "path": json.dumps([list(c) for c in greedy.path])}
         convergence.add({**row, "path": greedy.path, "reached": greedy.reached})
         evals_log.write([row])
         recorder.log_greedy(tracker.episodes, frames, greedy.path, greedy.reached, greedy.energy)
@@ -257,7 +270,7 @@ def train(cfg: DictConfig, run_dir: Path, run_name: str = "run") -> dict:
             next_eval = (frames // int(cfg.eval.every_frames) + 1) * int(cfg.eval.every_frames)
             evaluate()
             k = int(cfg.eval.stop_when_stable)
-            if k and convergence.stable_for() >= k:
+            if k and convergence.settled_for(cfg.eval.get("value_tol")) >= k:
                 stopped_early = True
         bar.update(batch.numel())
         bar.set_postfix(fps=f"{frames / max(elapsed, 1e-9):.0f}", ep=tracker.episodes,

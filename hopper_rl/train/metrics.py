@@ -23,7 +23,7 @@ import torch
 EPISODE_FIELDS = ["episode", "frames", "seconds", "steps", "return", "success", "epsilon", "loss",
                   "qtarget"]
 EVAL_FIELDS = ["episode", "frames", "seconds", "reached", "energy", "steps", "discounted_return",
-               "energy_gap", "path"]
+               "energy_gap", "value_change", "path"]
 
 
 class EpisodeTracker:
@@ -98,6 +98,21 @@ class Convergence:
                 break
             k += 1
         return k
+
+    def settled_for(self, value_tol: float | None = None) -> int:
+        """Like :meth:`stable_for`, counting only evaluations whose values (max_a Q of every cell)
+        moved by at most ``value_tol`` since the one before: the stopping rule. A path can stay put
+        while a better route's values are still on their way from the goal; a settled value
+        function cannot hide one among the transitions it has learned from."""
+        k = self.stable_for()
+        if value_tol is None:
+            return k
+        n = 0
+        for row in reversed(self.evals[len(self.evals) - k:]):
+            if row["value_change"] > float(value_tol):
+                break
+            n += 1
+        return n
 
     def converged_episode(self) -> int | None:
         k = self.stable_for()
