@@ -1,8 +1,9 @@
 # @package _global_
 # agent=fast: the DQN family tuned for the mission's objective (minimum energy, ties -> fewest
-# steps), not the paper's. Many rovers from random start cells (exploring starts), a one-hot cell
-# input, γ = 1 with a tiny step cost, large batches, and a stopping rule once the greedy path has
-# been stable for several evaluations. The oracle only scores it.
+# steps), not the paper's. 256 rovers from random start cells (exploring starts) with much
+# exploration, a pessimistic Q table on the cell index, γ = 1 with a learning reward that is minus
+# the energy (and a small step cost), Double DQN targets, a large replay memory, and a stop once the
+# greedy path and the start's value have been stable for 3 evaluations. The oracle only scores it.
 defaults:
   - override /replay: uniform
 
@@ -24,9 +25,9 @@ agent:
   dedup_weights: true     # ... (duplicates in a minibatch averaged): tabular Q-learning, step size 2 * lr
   optimizer: sgd
   lr: 0.5
-  batch_size: 256
+  batch_size: 1024
   eps_init: 1.0
-  eps_end: 0.2             # Q-learning is off-policy: exploring more costs the greedy path nothing
+  eps_end: 0.5             # Q-learning is off-policy: exploring more costs the greedy path nothing
   eps_anneal_steps: 500
   target_update_interval: 2
   learning_starts: 1000
@@ -38,15 +39,15 @@ agent:
     hazard: -1000.0         # worse than any route (a route would need energy 50, 500 hops, to cost more)
 
 env:
-  num_envs: 64
+  num_envs: 256
   start_mode: random
   observation: index
   max_steps: 100
 
 collector:
-  total_frames: 1000000
+  total_frames: 1048576    # a cap; the stopping rule ends it sooner
 
 eval:
-  every_frames: 4096
+  every_frames: 16384      # 64 collected batches, 512 learning steps
   stop_when_stable: 3
   value_tol: 0.001
