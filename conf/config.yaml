@@ -41,7 +41,9 @@ record:
   serve_port: 9090
 
 checkpoint:
-  every_frames: 0           # also save checkpoint.pt periodically (0: only at the end)
+  every_frames: 0           # also save a resumable checkpoint.pt every this many frames (0: only at the end or on SIGINT/SIGTERM)
+
+resume: false               # true: continue the interrupted run in hydra.run.dir from its checkpoint.pt (same overrides)
 
 progress: true              # a progress bar on stderr
 
@@ -56,4 +58,7 @@ hydra:
       override_dirname:
         kv_sep: "="
         item_sep: ","
-        exclude_keys: [hydra.run.dir, hydra.sweep.dir, progress]
+        exclude_keys: [hydra.run.dir, hydra.sweep.dir, progress, resume]   # a resumed run keeps its name
+  callbacks:
+    sweep_report:             # a sweep reports its jobs that failed on bad input, and exits 2 if any did
+      _target_: hopper_rl.run.SweepReport

@@ -14,6 +14,7 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from hopper_rl.agents import make_qnet
 from hopper_rl.env import make_env, make_rewards
@@ -24,23 +25,43 @@ from hopper_rl.train.checkpoint import load_checkpoint, terrain_from_state
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
 
 
+def _network(ckpt: dict, terrain_size: int, obs_dim: int) -> tuple[DictConfig, torch.nn.Module]:
+    """The checkpoint's config and Q network; any mismatch between them is a one-line error."""
+    try:
+        trained = OmegaConf.create(ckpt["config"])
+        qnet = make_qnet(trained.agent, ckpt["obs_dim"], terrain_size)
+    except HopperError:
+        raise
+    except (OmegaConfBaseException, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise HopperError(f"checkpoint's config is damaged ({type(exc).__name__}: {exc})".split("\n")[0]) from None
+    try:
+        qnet.load_state_dict(ckpt["qnet"])
+    except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
+        first = str(exc).split("\n")[0]
+        raise HopperError(f"checkpoint's network does not match its agent config or this terrain: {first}") from None
+    if not all(torch.isfinite(p).all() for p in qnet.state_dict().values()):
+        raise HopperError("checkpoint's network holds NaN or infinite weights")
+    return trained, qnet
+
+
 def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
     if not cfg.checkpoint:
         raise HopperError("give the checkpoint to evaluate: checkpoint=RUN_DIR/checkpoint.pt")
     ckpt = load_checkpoint(cfg.checkpoint)
-    trained = OmegaConf.create(ckpt["config"])
     terrain = make_terrain(cfg.terrain) if terrain_overridden else terrain_from_state(ckpt["terrain"])
-    env = make_env(trained.env, terrain, num_envs=1)
+    try:
+        trained_env = OmegaConf.create(ckpt["config"]).env
+        env = make_env(trained_env, terrain, num_envs=1)
+    except HopperError:
+        raise
+    except (OmegaConfBaseException, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise HopperError(f"checkpoint's config is damaged ({type(exc).__name__}: {exc})".split("\n")[0]) from None
     if env.observations.shape[1] != ckpt["obs_dim"]:
         raise HopperError(
-            f"checkpoint expects {ckpt['obs_dim']} observation features ({trained.env.observation}), "
+            f"checkpoint expects {ckpt['obs_dim']} observation features ({trained_env.observation}), "
             f"this terrain gives {env.observations.shape[1]}"
         )
-    qnet = make_qnet(trained.agent, ckpt["obs_dim"], terrain.levels.size)
-    try:
-        qnet.load_state_dict(ckpt["qnet"])
-    except (RuntimeError, KeyError) as exc:
-        raise HopperError(f"checkpoint's network does not match its agent config: {exc}".split("\n")[0]) from None
+    trained, qnet = _network(ckpt, terrain.levels.size, env.observations.shape[1])
     gamma = float(trained.agent.gamma)
     greedy = greedy_rollout(greedy_q_table(qnet, env), env, gamma)
     plan = solve(terrain, make_rewards(trained.env.reward), gamma, str(trained.env.off_map))

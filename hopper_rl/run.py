@@ -4,45 +4,114 @@
     python -m hopper_rl.run +exp=perturb4pct                  # a paper experiment
     python -m hopper_rl.run terrain=file terrain.path=map.csv terrain.start=[0,0] terrain.goal=[9,9]
     python -m hopper_rl.run -m agent=dqn,double seed=0,1,2    # a multirun sweep
+    python -m hopper_rl.run <same overrides> hydra.run.dir=DIR resume=true   # continue an interrupted run
 
 Writes into the Hydra run directory: ``.hydra/`` (the composed config), ``episodes.csv``,
 ``evals.csv``, ``checkpoint.pt``, ``recording.rrd`` and ``summary.json``.
+
+Exit status: 0 done; 2 bad input (one ``error: ...`` line, nothing written but ``.hydra/``);
+130 / 143 interrupted by SIGINT / SIGTERM (a resumable checkpoint was written). In a sweep a job
+with bad input does not stop the others: it writes ``failed.json`` in its directory, and the sweep
+exits 2 at the end.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import signal
 import sys
 from pathlib import Path
+from typing import Any
 
 import hydra
-import torch
 from hydra.core.hydra_config import HydraConfig
+from hydra.experimental.callback import Callback
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from hopper_rl.errors import exit_on_error
-from hopper_rl.train.loop import train
-from hopper_rl.train.report import format_summary
+from hopper_rl.errors import EXIT_BAD_INPUT, HopperError, exit_on_error
+
+# torch and the training loop are imported only once the inputs are checked (see main): 4-5 s
+# of imports would otherwise come before every one-line error. This module stays light for
+# another reason too: Hydra imports it for SweepReport in every entry point (plan included).
+
+FAILED = "failed.json"
 
 
 def _exit_on_sigterm(signum: int, _frame: object) -> None:
     # SIGTERM (a cluster's pre-emption, `timeout`) becomes a normal exit, so the recorder's atexit
-    # hook finishes the .rrd file and open CSV logs are flushed, as they are on Ctrl-C.
+    # hook finishes the .rrd file and open CSV logs are flushed, as they are on Ctrl-C. During
+    # training the loop's own handler replaces this one and stops with a checkpoint.
     sys.exit(128 + signum)
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+class SweepReport(Callback):
+    """At the end of a sweep, report the jobs that failed on bad input and exit 2 if any did.
+
+    Found through their ``failed.json`` files, so it works for any launcher (joblib's jobs run in
+    other processes)."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        failed = sorted(Path(str(config.hydra.sweep.dir)).rglob(FAILED))
+        if not failed:
+            return
+        where = ", ".join(str(p.parent) for p in failed)
+        print(f"error: {len(failed)} sweep job(s) failed on bad input (see {FAILED} in {where})", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 @exit_on_error
-def main(cfg: DictConfig) -> dict:
+def main(cfg: DictConfig) -> dict | None:
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
-    torch.set_num_threads(int(cfg.threads))
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     run_name = hc.job.override_dirname or "default"
-    summary = train(cfg, run_dir, run_name)
+    multirun = hc.mode == RunMode.MULTIRUN
+    if multirun:
+        (run_dir / FAILED).unlink(missing_ok=True)  # from an earlier try of this sweep
+    try:
+        from hopper_rl.train.inputs import prepare
+
+        inputs = prepare(cfg)
+        import torch
+
+        from hopper_rl.train.loop import TrainingInterrupted, train
+        from hopper_rl.train.report import format_summary
+
+        torch.set_num_threads(int(cfg.threads))
+        try:
+            summary = train(cfg, run_dir, run_name, inputs)
+        except TrainingInterrupted as exc:
+            where = f"hydra.sweep.dir={hc.sweep.dir}" if multirun else f"hydra.run.dir={run_dir}"
+            print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true",
+                  file=sys.stderr)
+            sys.exit(exc.exit_code)  # in a sweep this ends the sweep too: the later jobs wait for the resume
+    except HopperError as exc:
+        if not multirun:
+            raise  # exit_on_error: one line, exit 2
+        # Exiting would end the whole sweep (Hydra's launchers stop at a SystemExit); record the
+        # failure, say so, and let the other jobs run. SweepReport sets the exit status.
+        _write_json(run_dir / FAILED, {"error": str(exc), "job": hc.job.num, "overrides": list(hc.overrides.task)})
+        print(f"error: job {hc.job.num} ({run_name}): {exc}", file=sys.stderr)
+        return None
+    except KeyboardInterrupt:  # before training started (or a second Ctrl-C): nothing to save
+        print("interrupted", file=sys.stderr)
+        sys.exit(128 + signal.SIGINT)
     print(format_summary(summary, run_dir), file=sys.stderr if cfg.progress else sys.stdout)
     return summary
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:  # during Hydra's start-up, before main's own handling
+        print("interrupted", file=sys.stderr)
+        sys.exit(128 + signal.SIGINT)

@@ -1,24 +1,46 @@
-"""Checkpoints: the Q network, its target copy, the optimiser, and what built them."""
+"""Checkpoints: the Q network, its target copy, the optimiser, what built them, and what a resume needs.
+
+One file, ``checkpoint.pt``, written atomically (temporary file, fsync, rename): whatever kills the
+process, the file on disk is the previous complete checkpoint or the new complete one.
+
+Keys every checkpoint has (``evaluate`` needs only these): ``format``, ``config`` (the resolved
+config), ``qnet``, ``target``, ``optimizer``, ``epsilon``, ``frames``, ``episodes``, ``obs_dim``,
+``terrain``; and ``status``: ``"finished"`` (the end of a run; it also holds ``summary``),
+``"interrupted"`` (SIGINT/SIGTERM; ``signal`` names it) or ``"periodic"`` (``checkpoint.every_frames``).
+Unfinished ones hold ``resume``: everything :func:`hopper_rl.train.loop.train` restores with
+``resume=true`` (see the README's Reliability section for what is and is not restored).
+"""
 
 from __future__ import annotations
 
 import os
+import random
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from torchrl.data import TensorDictReplayBuffer
 
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 
 FORMAT = "hopper_rl.checkpoint/1"
+# Keys a checkpoint must hold, with their types, for evaluate (and resume) to use it.
+REQUIRED: dict[str, type | tuple[type, ...]] = {"config": dict, "qnet": Mapping, "obs_dim": int, "terrain": dict}
+# Settings that may change between an interrupted run and its resume: they do not change what is
+# learned (how it is shown, recorded or checkpointed, and the CPU threads).
+RESUMABLE_CHANGES = ("resume", "progress", "threads", "record", "checkpoint")
 
 
 def atomic_save(obj: Any, path: Path) -> None:
-    """Write to a temporary file, then rename: a crash never leaves a half-written checkpoint."""
+    """Write to a temporary file, fsync, then rename: a crash never leaves a half-written checkpoint."""
     tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
+    with tmp.open("wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
     os.replace(tmp, path)
 
 
@@ -31,10 +53,15 @@ def terrain_state(terrain: Terrain) -> dict:
 
 
 def terrain_from_state(state: dict) -> Terrain:
-    altitude = state.get("altitude")
-    return Terrain(np.array(state["levels"], dtype=np.int64), tuple(state["start"]), tuple(state["goal"]),
-                   name=state["name"], perturbed=tuple(tuple(c) for c in state["perturbed"]),
-                   altitude=None if altitude is None else np.array(altitude))
+    try:
+        altitude = state.get("altitude")
+        return Terrain(np.array(state["levels"], dtype=np.int64), tuple(state["start"]), tuple(state["goal"]),
+                       name=state["name"], perturbed=tuple(tuple(c) for c in state["perturbed"]),
+                       altitude=None if altitude is None else np.array(altitude))
+    except HopperError as exc:
+        raise HopperError(f"checkpoint's terrain is invalid: {exc}") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise HopperError(f"checkpoint's terrain is damaged ({type(exc).__name__}: {exc})") from None
 
 
 def load_checkpoint(path: str | Path) -> dict:
@@ -48,4 +75,75 @@ def load_checkpoint(path: str | Path) -> dict:
         raise HopperError(f"{path}: not a readable checkpoint ({type(exc).__name__})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise HopperError(f"{path}: not a hopper_rl checkpoint (expected format {FORMAT})")
+    for key, kind in REQUIRED.items():
+        if not isinstance(ckpt.get(key), kind):
+            name = getattr(kind, "__name__", kind)
+            raise HopperError(f"{path}: damaged checkpoint: {key!r} is missing or not a {name}")
     return ckpt
+
+
+# -- resume state ------------------------------------------------------------------------------
+def replay_state(buffer: TensorDictReplayBuffer) -> dict:
+    """The replay memory's contents and its sampler/writer/RNG state, in one picklable dict.
+
+    TorchRL's ``state_dict()`` would save the whole preallocated storage (``replay.size`` rows,
+    e.g. 500 000 for agent=fast, however few are filled) and ``dumps()`` writes a directory, which
+    cannot be replaced atomically with the rest of the checkpoint. Only the filled rows are kept
+    here; the sampler's state (the sum and min trees of prioritized replay, its max priority) and
+    the writer's cursor come from their own ``state_dict()``."""
+    n = len(buffer)
+    contents = buffer.storage[:n].clone() if n else None
+    rng = buffer._rng  # TorchRL keeps the generator given to set_rng() here, and has no getter
+    return {"len": n, "contents": contents, "writer": buffer._writer.state_dict(),
+            "sampler": buffer._sampler.state_dict(),
+            "rng": None if rng is None else rng.get_state().clone()}
+
+
+def load_replay(buffer: TensorDictReplayBuffer, state: dict) -> None:
+    """Refill a fresh buffer built from the same config, exactly as :func:`replay_state` saw it."""
+    if state["len"]:
+        contents = state["contents"]
+        if "index" in contents.keys():  # written by the buffer itself on sampling, not stored data
+            contents = contents.exclude("index")
+        # extend() on an empty buffer writes rows 0..n-1, where they were; the writer's cursor and
+        # the sampler's priorities are then set back to the saved ones.
+        buffer.extend(contents)
+    buffer._writer.load_state_dict(state["writer"])
+    buffer._sampler.load_state_dict(state["sampler"])
+    if state["rng"] is not None:
+        rng = torch.Generator()
+        rng.set_state(state["rng"])
+        buffer.set_rng(rng)
+    if len(buffer) != state["len"]:
+        raise HopperError(f"checkpoint's replay memory did not load ({len(buffer)} of {state['len']} rows)")
+
+
+def global_rng_state() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def set_global_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(node, Mapping):
+        out: dict[str, Any] = {}
+        for k, v in node.items():
+            out.update(_flatten(v, f"{prefix}{k}."))
+        return out if out else {prefix[:-1]: {}}
+    return {prefix[:-1]: node}
+
+
+def config_changes(trained: Mapping, current: Mapping) -> list[str]:
+    """``key: trained -> current`` for every setting (but :data:`RESUMABLE_CHANGES`) that differs."""
+    a, b = _flatten(trained), _flatten(current)
+    changes = []
+    for key in sorted(set(a) | set(b)):
+        if key.split(".")[0] in RESUMABLE_CHANGES:
+            continue
+        if a.get(key, "<absent>") != b.get(key, "<absent>"):
+            changes.append(f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}")
+    return changes

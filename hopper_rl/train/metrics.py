@@ -14,9 +14,12 @@ Definitions (also in the README):
 from __future__ import annotations
 
 import csv
+import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -78,6 +81,18 @@ class EpisodeTracker:
                 self.count_mark[idx] = loss_count
         return rows
 
+    def state_dict(self) -> dict[str, Any]:
+        """The rovers' running episodes, so a resumed run finishes them as if never stopped."""
+        return {"ret": self.ret.clone(), "steps": self.steps.clone(), "qtarget": self.qtarget.clone(),
+                "loss_mark": self.loss_mark.clone(), "count_mark": self.count_mark.clone(),
+                "episodes": self.episodes, "trajectory": list(self.trajectory)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for key in ("ret", "steps", "qtarget", "loss_mark", "count_mark"):
+            getattr(self, key).copy_(state[key])
+        self.episodes = int(state["episodes"])
+        self.trajectory = list(state["trajectory"])
+
 
 @dataclass
 class Convergence:
@@ -135,3 +150,49 @@ class CsvLog:
 
     def close(self) -> None:
         self.file.close()
+
+
+def csv_row_count(path: Path) -> int:
+    """Data rows of a CSV written by :class:`CsvLog` (quoted fields may hold commas)."""
+    with path.open(newline="") as f:
+        return max(0, sum(1 for _ in csv.reader(f)) - 1)
+
+
+def truncate_csv(path: Path, rows: int) -> None:
+    """Keep the header and the first ``rows`` data rows, atomically.
+
+    A run killed after its last checkpoint (SIGKILL, power loss) has logged rows the checkpoint
+    does not know about; resuming from the checkpoint replays those frames, so the rows go."""
+    with path.open(newline="") as f:
+        lines = list(csv.reader(f))
+    if len(lines) - 1 < rows:
+        raise ValueError(f"{path} has {max(0, len(lines) - 1)} rows, the checkpoint counted {rows}")
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as f:
+        csv.writer(f).writerows(lines[: rows + 1])
+    os.replace(tmp, path)
+
+
+def _number(text: str) -> float | int | None:
+    if text == "":
+        return None
+    value = float(text)
+    return int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
+
+
+def read_episode_rows(path: Path) -> list[dict]:
+    """episodes.csv back as the rows :class:`EpisodeTracker` emitted (numbers, not strings)."""
+    with path.open(newline="") as f:
+        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def read_eval_rows(path: Path) -> list[dict]:
+    """evals.csv back as rows; ``path`` as a list of ``(x, y)`` cells, ``reached`` as a bool."""
+    out = []
+    with path.open(newline="") as f:
+        for row in csv.DictReader(f):
+            parsed: dict[str, Any] = {k: _number(v) for k, v in row.items() if k != "path"}
+            parsed["path"] = [tuple(c) for c in json.loads(row["path"])]
+            parsed["reached"] = bool(parsed["reached"])
+            out.append(parsed)
+    return out

@@ -1,0 +1,137 @@
+"""Table 3 (training indicators) as Markdown and JSON: mean ± spread over seeds, beside the paper.
+
+Indicators, per run (``summary.json``):
+1. ``first_success.frames``  -- frames until the first training episode that reached the goal;
+2. ``first_success.seconds`` -- wall seconds until then;
+3. ``converged_episode``     -- the episode from which the greedy path stayed the same, reaching
+   the goal, to the end of training.
+A run where an indicator is null (never reached / never converged) is counted, never filled in:
+the cell says how many seeds reached it, and the mean is over those seeds only.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from typing import Any
+
+from analysis.load import Collection, Run
+
+# Jiang et al. 2020, Table 3 (terrain B perturbed; one run each; Intel i7 2.2 GHz).
+PAPER_TABLE3: dict[int, dict[str, float]] = {
+    1: {"frames": 123982, "seconds": 261, "episode": 4296},
+    2: {"frames": 109978, "seconds": 236, "episode": 4720},
+    3: {"frames": 116895, "seconds": 240, "episode": 6238},
+    4: {"frames": 180504, "seconds": 450, "episode": 7665},
+}
+
+INDICATORS = [("frames", "1: frames to first success"), ("seconds", "2: seconds to first success"),
+              ("episode", "3: converged episode")]
+
+
+def indicator(run: Run, name: str) -> float | None:
+    s = run.summary
+    if name == "episode":
+        v = s.get("converged_episode")
+    else:
+        v = (s.get("first_success") or {}).get(name)
+    return None if v is None else float(v)
+
+
+def perturb_percent(run: Run) -> float:
+    return float(((run.config.get("terrain") or {}).get("perturb") or {}).get("percent", 0) or 0)
+
+
+def stats(values: list[float | None]) -> dict[str, Any]:
+    """Mean and spread (sample standard deviation; 0 for one value) over the non-null values."""
+    present = [v for v in values if v is not None]
+    out: dict[str, Any] = {"values": values, "n": len(values), "reached": len(present)}
+    if present:
+        out["mean"] = statistics.fmean(present)
+        out["sd"] = statistics.stdev(present) if len(present) > 1 else 0.0
+        out["min"], out["max"] = min(present), max(present)
+    return out
+
+
+def fmt_number(v: float, name: str) -> str:
+    return f"{v:.1f}" if name == "seconds" else f"{v:.0f}"
+
+
+def fmt_stats(st: dict[str, Any], name: str) -> str:
+    """``mean ± sd`` (``n`` seeds), or ``not reached (k of n seeds)`` when some or all are null."""
+    n, k = st["n"], st["reached"]
+    if k == 0:
+        return f"not reached (0 of {n} seed{'s' if n != 1 else ''})"
+    text = fmt_number(st["mean"], name)
+    if k > 1:
+        text += f" ± {fmt_number(st['sd'], name)}"
+    if k < n:
+        text += f" (reached {k} of {n} seeds; mean over those)"
+    elif n > 1:
+        text += f" (n={n})"
+    return text
+
+
+def group_rows(col: Collection) -> list[dict[str, Any]]:
+    """One row per condition with every indicator's per-seed values and statistics."""
+    rows = []
+    for condition, runs in col.groups().items():
+        first = runs[0]
+        pct = perturb_percent(first)
+        row: dict[str, Any] = {
+            "condition": condition, "terrain": first.summary.get("terrain"), "agent": first.summary.get("agent"),
+            "replay": first.summary.get("replay"), "perturb_percent": pct,
+            "seeds": [r.seed for r in runs], "jobs": [r.job for r in runs],
+            "frames_run": stats([float(r.summary["frames"]) for r in runs]),
+            "wall_seconds": stats([float(r.summary["wall_seconds"]) for r in runs]),
+            "greedy_reached": sum(bool(r.summary["greedy"]["reached"]) for r in runs),
+            "optimal": sum(bool(r.summary.get("optimal")) for r in runs),
+            "final_energy_gap": stats([_final_gap(r) for r in runs]),
+        }
+        row["indicators"] = {name: stats([indicator(r, name) for r in runs]) for name, _ in INDICATORS}
+        paper = PAPER_TABLE3.get(int(pct)) if pct == int(pct) and str(first.summary.get("terrain", "")).startswith(
+            "B") else None
+        row["paper"] = paper
+        rows.append(row)
+    return rows
+
+
+def _final_gap(run: Run) -> float | None:
+    g = run.summary["greedy"]
+    if not g.get("reached") or g.get("energy") is None:
+        return None
+    return float(g["energy"]) - float(run.summary["oracle"]["min_energy"])
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """Table 3 as Markdown: our value, then the paper's, for each indicator; then the outcome."""
+    head = ["condition", "seeds"]
+    for _, label in INDICATORS:
+        head += [label, "paper"]
+    head += ["greedy path reaches goal", "min-energy optimal", "frames run", "wall s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        cells = [row["condition"], ",".join(str(s) for s in row["seeds"])]
+        for name, _ in INDICATORS:
+            cells.append(fmt_stats(row["indicators"][name], name))
+            cells.append(fmt_number(row["paper"][name], name) if row["paper"] else "—")
+        n = len(row["seeds"])
+        cells += [f"{row['greedy_reached']} of {n}", f"{row['optimal']} of {n}",
+                  fmt_stats(row["frames_run"], "frames"), fmt_stats(row["wall_seconds"], "seconds")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def json_ready(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows with NaN/inf replaced by None, for ``json.dumps``."""
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [clean(x) for x in v]
+        return v
+
+    return [clean(r) for r in rows]

@@ -1,0 +1,128 @@
+"""Everything a run needs checked before it starts, without torch: settings, terrain, oracle.
+
+Kept torch-free on purpose: ``python -m hopper_rl.run`` calls :func:`prepare` before importing
+torch and TorchRL (4-5 s of imports on a small machine), so a bad map or a typo in a setting is
+reported in well under a second, and nothing has been written to the run directory yet.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from hopper_rl.env import make_rewards
+from hopper_rl.env.observations import OBSERVATIONS
+from hopper_rl.env.rules import OFF_MAP_MODES, Rewards
+from hopper_rl.errors import HopperError
+from hopper_rl.oracle import Plan, solve
+from hopper_rl.record import MODES as RECORD_MODES
+from hopper_rl.terrain import Terrain, make_terrain
+
+START_MODES = ("fixed", "random")  # hopper_env.START_MODES, which would import torch
+REPLAY_KINDS = ("uniform", "prioritized")
+
+
+def _get(cfg: DictConfig, key: str) -> Any:
+    return OmegaConf.select(cfg, key, default=None)
+
+
+def _number(cfg: DictConfig, key: str) -> float:
+    value = _get(cfg, key)
+    if isinstance(value, bool):  # YAML's true/false would pass float() as 1/0
+        raise HopperError(f"{key} must be a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise HopperError(f"{key} must be a number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise HopperError(f"{key} must be a finite number, got {value!r}")
+    return number
+
+
+def _integer(cfg: DictConfig, key: str) -> int:
+    number = _number(cfg, key)
+    if number != int(number):
+        raise HopperError(f"{key} must be an integer, got {_get(cfg, key)!r}")
+    return int(number)
+
+
+def validate(cfg: DictConfig) -> None:
+    """Settings that would otherwise fail deep inside TorchRL, or silently mean nonsense.
+
+    Every message names the key and the value, so the one-line error says what to change."""
+    total = _integer(cfg, "collector.total_frames")
+    eps_init, eps_end = _number(cfg, "agent.eps_init"), _number(cfg, "agent.eps_end")
+    gamma, lr = _number(cfg, "agent.gamma"), _number(cfg, "agent.lr")
+    batch, size = _integer(cfg, "agent.batch_size"), _integer(cfg, "replay.size")
+    value_tol = _get(cfg, "eval.value_tol")
+    checks = [
+        (total > 0, f"collector.total_frames must be > 0, got {total}"),
+        (_integer(cfg, "collector.steps_per_batch") > 0, "collector.steps_per_batch must be > 0"),
+        (0 <= eps_init <= 1, f"agent.eps_init must be in [0, 1], got {eps_init}"),
+        (0 <= eps_end <= 1, f"agent.eps_end must be in [0, 1], got {eps_end}"),
+        (_integer(cfg, "agent.eps_anneal_steps") >= 1, "agent.eps_anneal_steps must be >= 1"),
+        (_integer(cfg, "agent.updates_per_batch") >= 0, "agent.updates_per_batch must be >= 0"),
+        (_integer(cfg, "agent.learning_starts") >= 0, "agent.learning_starts must be >= 0"),
+        (_integer(cfg, "agent.target_update_interval") >= 1, "agent.target_update_interval must be >= 1"),
+        (0 < gamma <= 1, f"agent.gamma must be in (0, 1], got {gamma}"),
+        (lr > 0, f"agent.lr must be positive, got {lr}"),
+        (size >= 1, f"replay.size must be >= 1, got {size}"),
+        (batch >= 1, f"agent.batch_size must be >= 1, got {batch}"),
+        (batch <= size, f"agent.batch_size ({batch}) is larger than the replay memory ({size})"),
+        (_integer(cfg, "eval.every_frames") > 0, "eval.every_frames must be > 0"),
+        (_integer(cfg, "eval.stop_when_stable") >= 0, "eval.stop_when_stable must be >= 0"),
+        (value_tol is None or _number(cfg, "eval.value_tol") >= 0, "eval.value_tol must be >= 0 or null"),
+        (_integer(cfg, "checkpoint.every_frames") >= 0,
+         f"checkpoint.every_frames must be >= 0 (0: only at the end), got {_get(cfg, 'checkpoint.every_frames')}"),
+        (_integer(cfg, "env.num_envs") >= 1, f"env.num_envs must be >= 1, got {_get(cfg, 'env.num_envs')}"),
+        (_integer(cfg, "env.max_steps") >= 1, f"env.max_steps must be >= 1, got {_get(cfg, 'env.max_steps')}"),
+        (_get(cfg, "env.off_map") in OFF_MAP_MODES,
+         f"env.off_map must be one of {OFF_MAP_MODES}, got {_get(cfg, 'env.off_map')!r}"),
+        (_get(cfg, "env.observation") in OBSERVATIONS,
+         f"env.observation must be one of {OBSERVATIONS}, got {_get(cfg, 'env.observation')!r}"),
+        (_get(cfg, "env.start_mode") in START_MODES,
+         f"env.start_mode must be one of {START_MODES}, got {_get(cfg, 'env.start_mode')!r}"),
+        (_get(cfg, "replay.kind") in REPLAY_KINDS,
+         f"replay.kind must be one of {REPLAY_KINDS}, got {_get(cfg, 'replay.kind')!r}"),
+        (str(_get(cfg, "record.mode")).lower() in RECORD_MODES,
+         f"record.mode must be one of {', '.join(RECORD_MODES)}; got {_get(cfg, 'record.mode')!r}"),
+        (isinstance(cfg.get("resume", False), bool), f"resume must be true or false, got {cfg.get('resume')!r}"),
+    ]
+    _integer(cfg, "seed")
+    hidden = _get(cfg, "agent.hidden")
+    try:
+        sizes = [int(h) for h in hidden or []]
+    except (TypeError, ValueError):
+        raise HopperError(f"agent.hidden must list positive layer sizes, got {hidden}") from None
+    if any(h < 1 for h in sizes):
+        raise HopperError(f"agent.hidden must list positive layer sizes, got {sizes}")
+    for ok, message in checks:
+        if not ok:
+            raise HopperError(message)
+    if _get(cfg, "replay.kind") == "prioritized":
+        alpha, beta = _number(cfg, "replay.alpha"), _number(cfg, "replay.beta")
+        if not 0 <= alpha <= 1 or beta < 0:
+            raise HopperError(f"replay.alpha must be in [0, 1] and replay.beta >= 0, got {alpha}, {beta}")
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """A run's checked inputs: the terrain, the environment's rewards and the oracle's answer."""
+
+    terrain: Terrain
+    rewards: Rewards
+    plan: Plan
+
+
+def prepare(cfg: DictConfig) -> Inputs:
+    """Validate the settings, build the terrain and solve it; raise :class:`HopperError` on bad input."""
+    validate(cfg)
+    terrain = make_terrain(cfg.terrain)
+    rewards = make_rewards(cfg.env.reward)
+    plan = solve(terrain, rewards, float(cfg.agent.gamma), str(cfg.env.off_map))
+    if not plan.reachable:
+        raise HopperError(f"goal {list(terrain.goal)} is unreachable from start {list(terrain.start)}")
+    return Inputs(terrain, rewards, plan)
