@@ -122,13 +122,15 @@ def _eye(terrain_shape: tuple[int, int] | None) -> rrb.EyeControls3D | None:
     )
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """A free TCP port on the loopback interface."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
 
-def _wait_for_port(port: int, timeout: float) -> bool:
+def wait_for_port(port: int, timeout: float) -> bool:
+    """Whether something listens on 127.0.0.1:port within ``timeout`` seconds."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -224,13 +226,13 @@ class RerunRecorder(Recorder):
             self.rec.set_sinks(rr.GrpcSink(url), file_sink, default_blueprint=bp)
             return
         # serve: rr.serve_web_viewer binds 0.0.0.0, so run the CLI's server bound to loopback.
-        grpc_port = _free_port()
+        grpc_port = free_port()
         cmd = [str(rerun_binary()), "--serve-web", "--bind", "127.0.0.1",
                "--web-viewer-port", str(int(serve_port)), "--port", str(grpc_port)]
         self._server = subprocess.Popen(
             cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )
-        if not (_wait_for_port(grpc_port, 15.0) and _wait_for_port(int(serve_port), 5.0)):
+        if not (wait_for_port(grpc_port, 15.0) and wait_for_port(int(serve_port), 5.0)):
             self._stop_server()
             raise HopperError(f"rerun web viewer did not start on 127.0.0.1:{serve_port} (port in use?)")
         grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"

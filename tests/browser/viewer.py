@@ -19,7 +19,6 @@ import contextlib
 import os
 import pathlib
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -27,27 +26,17 @@ import urllib.request
 from collections.abc import Iterator
 from urllib.parse import quote, urlparse
 
+from hopper_rl.record.rerun_recorder import free_port, wait_for_port
+
 CHROMIUM = os.environ.get("HOPPER_CHROMIUM", "/usr/bin/chromium")
 REQUIRED_ASSETS = ("index.html", "re_viewer.js", "re_viewer_bg.wasm")
 OPTIONAL_ASSETS = ("sw.js", "favicon.ico", "favicon.svg", "apple-touch-icon.png")
 VIEWPORT = {"width": 1600, "height": 1000}
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for_port(port: int, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            s.settimeout(0.2)
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.05)
-    raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout:.0f} s")
+def wait_for_listener(port: int, timeout: float) -> None:
+    if not wait_for_port(port, timeout):
+        raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout:.0f} s")
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -74,7 +63,7 @@ def copy_viewer_assets(dest: pathlib.Path) -> pathlib.Path:
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
     try:
-        wait_for_port(web_port, 30)
+        wait_for_listener(web_port, 30)
         for name in REQUIRED_ASSETS + OPTIONAL_ASSETS:
             try:
                 with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/{name}", timeout=30) as r:
@@ -96,7 +85,7 @@ def serve_dir(root: pathlib.Path) -> Iterator[int]:
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
     try:
-        wait_for_port(port, 15)
+        wait_for_listener(port, 15)
         yield port
     finally:
         _stop(proc)
