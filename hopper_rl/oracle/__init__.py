@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from hopper_rl.env.rules import Rewards
+from hopper_rl.env.rules import MoveKind, Rewards
 from hopper_rl.oracle.discounted import DiscountedSolution, value_iteration
-from hopper_rl.oracle.graph import Model, build_model
+from hopper_rl.oracle.graph import Model, build_model, move_between
 from hopper_rl.oracle.min_energy import MinEnergyPath, min_energy_path, reachable_states
 from hopper_rl.terrain import Terrain
 
@@ -47,15 +47,12 @@ def solve(terrain: Terrain, rewards: Rewards = Rewards(), gamma: float = 0.9,
 
 def path_energy(model: Model, path: list[tuple[int, int]]) -> float | None:
     """Energy of a cell path (minus its move rewards); ``None`` if a step is not a feasible move."""
-    from hopper_rl.env.rules import NUM_ACTIONS, MoveKind
-    from hopper_rl.oracle.graph import feasible
-
     t = model.terrain
     energy = 0.0
     for a_cell, b_cell in zip(path, path[1:], strict=False):
         s, n = t.index(a_cell), t.index(b_cell)
-        acts = [a for a in range(NUM_ACTIONS) if model.next_state[s, a] == n and feasible(model, s, a)]
-        if not acts:
+        a = move_between(model, s, n)
+        if a is None:
             return None
-        energy -= model.rewards.of(MoveKind(model.kind[s, acts[0]]))
+        energy -= model.rewards.of(MoveKind(model.kind[s, a]))
     return round(energy, 9)

@@ -49,3 +49,8 @@ def build_model(terrain: Terrain, rewards: Rewards = Rewards(), off_map: str = "
 def feasible(model: Model, s: int, a: int) -> bool:
     """A move a min-energy path may use: onto the map and not hazardous."""
     return model.kind[s, a] not in (MoveKind.HAZARD, MoveKind.BLOCKED)
+
+
+def move_between(model: Model, s: int, n: int) -> int | None:
+    """The first feasible action taking state ``s`` to its neighbour ``n``, if any."""
+    return next((a for a in range(NUM_ACTIONS) if model.next_state[s, a] == n and feasible(model, s, a)), None)

@@ -6,7 +6,7 @@ import heapq
 from dataclasses import dataclass
 
 from hopper_rl.env.rules import NUM_ACTIONS, MoveKind
-from hopper_rl.oracle.graph import Model, feasible
+from hopper_rl.oracle.graph import Model, feasible, move_between
 from hopper_rl.terrain import Cell
 
 ENERGY_DECIMALS = 9  # energies are sums of a few decimal costs: compare them rounded
@@ -79,7 +79,7 @@ def min_energy_path(model: Model) -> MinEnergyPath | None:
     path.reverse()
     counts = {"walk": 0, "roll": 0, "hop": 0}
     for s, n in zip(path, path[1:], strict=False):
-        a = next(a for a in range(NUM_ACTIONS) if model.next_state[s, a] == n and feasible(model, s, a))
+        a = move_between(model, s, n)
         counts[MoveKind(model.kind[s, a]).name.lower()] += 1
     energy, steps = best[goal]
     return MinEnergyPath(float(energy), int(steps), [t.cell(s) for s in path], counts)

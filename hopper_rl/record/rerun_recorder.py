@@ -129,6 +129,18 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def stop_process(proc: subprocess.Popen) -> None:
+    """Terminate ``proc`` if it still runs; kill it if it ignores that for 5 s."""
+    if proc.poll() is not None:
+        return
+    proc.terminate()
+    try:
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=5)
+
+
 def wait_for_port(port: int, timeout: float) -> bool:
     """Whether something listens on 127.0.0.1:port within ``timeout`` seconds."""
     deadline = time.monotonic() + timeout
@@ -242,14 +254,8 @@ class RerunRecorder(Recorder):
 
     def _stop_server(self) -> None:
         proc, self._server = self._server, None
-        if proc is None or proc.poll() is not None:
-            return
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
+        if proc is not None:
+            stop_process(proc)
 
     # -- static scene --------------------------------------------------------------------------
     def start(self, terrain: Terrain, oracle_path: list[Cell] | None) -> None:

@@ -26,7 +26,7 @@ import urllib.request
 from collections.abc import Iterator
 from urllib.parse import quote, urlparse
 
-from hopper_rl.record.rerun_recorder import free_port, wait_for_port
+from hopper_rl.record.rerun_recorder import free_port, stop_process, wait_for_port
 
 CHROMIUM = os.environ.get("HOPPER_CHROMIUM", "/usr/bin/chromium")
 REQUIRED_ASSETS = ("index.html", "re_viewer.js", "re_viewer_bg.wasm")
@@ -37,16 +37,6 @@ VIEWPORT = {"width": 1600, "height": 1000}
 def wait_for_listener(port: int, timeout: float) -> None:
     if not wait_for_port(port, timeout):
         raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout:.0f} s")
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
 
 
 def copy_viewer_assets(dest: pathlib.Path) -> pathlib.Path:
@@ -72,7 +62,7 @@ def copy_viewer_assets(dest: pathlib.Path) -> pathlib.Path:
                 if name in REQUIRED_ASSETS:
                     raise
     finally:
-        _stop(proc)
+        stop_process(proc)
     return dest
 
 
@@ -88,7 +78,7 @@ def serve_dir(root: pathlib.Path) -> Iterator[int]:
         wait_for_listener(port, 15)
         yield port
     finally:
-        _stop(proc)
+        stop_process(proc)
 
 
 def viewer_url(port: int, rrd_name: str) -> str:
