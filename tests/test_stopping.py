@@ -1,0 +1,122 @@
+"""The fixed-point stopping rule (hopper_rl/train/stopping.py) on hand-made maps, with the optimal
+Q table computed independently here (Bellman-Ford over the environment's transition table)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from hopper_rl.env.rules import Rewards, transition_table
+from hopper_rl.errors import HopperError
+from hopper_rl.train.stopping import TransitionModel, start_cells
+
+# agent=fast's learning reward: 20 x move reward - 0.02 per step, goal 0, hazard -1000
+LEARNING = Rewards(walk=-0.02, roll=20 * -0.05 - 0.02, hop=20 * -0.1 - 0.02, goal=0.0, hazard=-1000.0)
+
+# 2 rows x 3 columns (non-square, so an x/y swap shows): a cliff (+2) in the middle of the top row.
+LEVELS = np.array([[0, 2, 0],
+                   [0, 1, 0]])
+START, GOAL = (0, 0), (2, 0)  # [x, y]
+W = LEVELS.shape[1]
+
+
+def index(cell: tuple[int, int]) -> int:
+    return cell[1] * W + cell[0]
+
+
+def table():
+    return transition_table(LEVELS, GOAL, LEARNING, "blocked")
+
+
+def optimal_q(t, gamma: float = 1.0) -> np.ndarray:
+    """Q* by repeated Bellman backups from the pessimistic start until nothing moves."""
+    q = np.full(t.reward.shape, -1000.0)
+    for _ in range(1000):
+        v = q.max(-1)
+        new = t.reward + gamma * (~t.terminal) * v[t.next_state]
+        if np.allclose(new, q, atol=0, rtol=0):
+            return q
+        q = new
+    raise AssertionError("no fixed point")
+
+
+def full_model(t) -> TransitionModel:
+    s, a = np.meshgrid(np.arange(t.reward.shape[0]), np.arange(4), indexing="ij")
+    model = TransitionModel(t.reward.shape[0])
+    model.observe(torch.as_tensor(s.ravel()), torch.as_tensor(a.ravel()), torch.as_tensor(t.next_state.ravel()),
+                  torch.as_tensor(t.reward.ravel()), torch.as_tensor(t.terminal.ravel()))
+    return model
+
+
+def test_optimal_q_is_the_fixed_point_and_everything_is_covered():
+    t = table()
+    q = optimal_q(t)
+    # by hand: from the start, right is a +2 cliff (hazard); the route goes round it through row 1:
+    # (0,0) -down-> (0,1) walk, -right-> (1,1) hop, -right-> (2,1) roll, -up-> (2,0) walk + goal (0)
+    assert q[index(START)].max() == pytest.approx(-0.02 - 2.02 - 1.02 - 0.02)
+    check = full_model(t).check(torch.as_tensor(q), 1.0, start_cells(6, index(GOAL), index(START), "fixed"))
+    assert check.covered and check.untried == 0
+    assert check.residual == pytest.approx(0.0, abs=1e-12)
+    assert check.holds(1e-9)
+
+
+def test_a_value_still_on_its_way_is_not_a_fixed_point():
+    t = table()
+    q = optimal_q(t)
+    q[index((0, 1)), 3] -= 0.5  # the start's route is seen as worse than it is: not settled
+    check = full_model(t).check(torch.as_tensor(q), 1.0, torch.tensor([index(START)]))
+    assert check.covered
+    assert check.residual == pytest.approx(0.5)
+    assert not check.holds(1e-3)
+
+
+def test_an_untried_action_on_a_reachable_cell_blocks_the_stop():
+    t = table()
+    model = TransitionModel(6)
+    for s in range(6):
+        for a in range(4):
+            if (s, a) == (index((2, 1)), 1):  # (2,1) -down-> never tried; (2,1) is on the route
+                continue
+            model.observe(torch.tensor([s]), torch.tensor([a]), torch.tensor([int(t.next_state[s, a])]),
+                          torch.tensor([float(t.reward[s, a])]), torch.tensor([bool(t.terminal[s, a])]))
+    check = model.check(torch.as_tensor(optimal_q(t)), 1.0, torch.tensor([index(START)]))
+    assert check.untried == 1 and not check.covered and not check.holds(1.0)
+    assert check.reachable_cells == 5  # every cell but the cliff (1,0), which only hazard moves enter
+
+
+def test_cells_behind_terminal_moves_need_not_be_tried():
+    t = table()
+    model = TransitionModel(6)
+    # only the start's four actions: down (0,1) and the blocked moves are non-terminal -> (0,1) is reachable
+    s = index(START)
+    for a in range(4):
+        model.observe(torch.tensor([s]), torch.tensor([a]), torch.tensor([int(t.next_state[s, a])]),
+                      torch.tensor([float(t.reward[s, a])]), torch.tensor([bool(t.terminal[s, a])]))
+    reach = model.reachable(torch.tensor([s]))
+    assert reach.nonzero().flatten().tolist() == sorted({s, index((0, 1))})
+    assert model.check(torch.as_tensor(optimal_q(t)), 1.0, torch.tensor([s])).untried == 4
+
+
+def test_random_starts_cover_every_cell_but_the_goal():
+    assert start_cells(6, 2, 0, "random").tolist() == [0, 1, 3, 4, 5]
+    assert start_cells(6, 2, 4, "fixed").tolist() == [4]
+
+
+def test_contradicting_observations_are_refused():
+    model = TransitionModel(6)
+    one = [torch.tensor([0]), torch.tensor([1])]
+    model.observe(*one, torch.tensor([3]), torch.tensor([-0.02]), torch.tensor([False]))
+    model.observe(*one, torch.tensor([3]), torch.tensor([-0.02]), torch.tensor([False]))
+    assert model.contradictions == 0
+    model.observe(*one, torch.tensor([4]), torch.tensor([-0.02]), torch.tensor([False]))  # a slip
+    with pytest.raises(HopperError, match="deterministic"):
+        model.check(torch.zeros(6, 4), 1.0, torch.tensor([0]))
+
+
+def test_state_dict_round_trip():
+    model = full_model(table())
+    copy = TransitionModel(6)
+    copy.load_state_dict(model.state_dict())
+    q = torch.as_tensor(optimal_q(table()))
+    assert copy.check(q, 1.0, torch.tensor([0])) == model.check(q, 1.0, torch.tensor([0]))
