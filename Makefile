@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
-EXTRAS ?= dev,sweep,analysis,peers,browser
+EXTRAS ?= dev,sweep,analysis,peers,browser,ray
 ARGS   ?=
 
 .PHONY: setup run test test-browser test-slow lint bench clean
