@@ -1,0 +1,273 @@
+"""K independent agents of the paper's family as stacked tensors: Q networks, replay memories and a
+per-agent prioritized sampler, for :mod:`hopper_rl.train.vectorized` (many seeds in one process).
+
+Why hand-batched, not TorchRL's ensembles: a K-agent update must cost about what a 1-agent update
+costs. Measured on this machine (one core, the paper's 15-15 ReLU net): stacked weights
+``[K, in, out]`` with ``torch.baddbmm``, plain autograd and one optimiser over the stacked weights
+cost 646 us (K = 1), 675 us (K = 16), 1 254 us (K = 64) per update, while ``torch.func.vmap(grad)``
+costs 2.1-2.5 ms for any K. TorchRL's ``ReplayBufferEnsemble`` / ``SamplerEnsemble`` hold one
+buffer (and, prioritized, one C++ sum tree) per agent and sample them in a Python loop, i.e. K
+sampler calls per learning step; ``benchmarks/vectorized.py`` measures that against
+:class:`BatchedPrioritizedSampler`.
+
+Independence: agent k's numbers only ever meet agent k's numbers. Every op here is either
+elementwise or batched over the leading agent dimension (``baddbmm``, ``gather``, ``cumsum`` and
+``searchsorted`` per row), the loss handed to ``backward`` is the *sum* of the agents' losses (so
+each agent's gradient is exactly its own loss's gradient), and RMSProp / Adam / SGD are elementwise,
+so one optimiser over the stacked weights is K optimisers. ``tests/test_vectorized.py`` checks it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+from torchrl.data.replay_buffers.samplers import Sampler
+from torchrl.modules import MLP
+from torchrl.modules.models import DuelingMlpDQNet
+
+from hopper_rl.agents.networks import ACTIVATIONS
+from hopper_rl.errors import HopperError
+
+__all__ = ["BatchedPrioritizedSampler", "BatchedQNet", "BatchedReplay"]
+
+
+def _linears(net: nn.Module) -> list[tuple[str, nn.Linear]]:
+    return [(name, m) for name, m in net.named_modules() if isinstance(m, nn.Linear)]
+
+
+class BatchedQNet(nn.Module):
+    """K copies of :func:`hopper_rl.agents.make_qnet`'s network (TorchRL ``MLP`` or
+    ``DuelingMlpDQNet``), each with its own weights, evaluated together: ``x [K, B, in] -> [K, B, 4]``.
+
+    Built from the K single networks (so agent k starts with exactly the weights its own seed
+    gives the single-seed loop) and exported back to their ``state_dict`` format
+    (:meth:`state_dict_of`), so a job's ``checkpoint.pt`` loads into ``make_qnet`` like any other.
+    The dueling head's advantage (4) and value (1) layers are stored as one ``[K, h, 5]`` layer: one
+    ``baddbmm`` instead of two, the same arithmetic per output."""
+
+    def __init__(self, nets: list[nn.Module], activation: str) -> None:
+        super().__init__()
+        if not nets:
+            raise HopperError("a vectorised group needs at least one agent")
+        first = nets[0]
+        if isinstance(first, DuelingMlpDQNet):
+            self.dueling = True
+            hidden = [_linears(n.features) for n in nets]
+            heads = [(_linears(n.advantage), _linears(n.value)) for n in nets]
+            if any(len(a) != 1 or len(v) != 1 for a, v in heads):
+                raise HopperError("vectorised dueling networks need single-layer value and advantage heads")
+            self.keys = [[f"features.{name}" for name, _ in hidden[0]], ["advantage.0", "value.0"]]
+        elif isinstance(first, MLP):
+            self.dueling = False
+            layers = [_linears(n) for n in nets]
+            hidden = [lay[:-1] for lay in layers]
+            heads = [([lay[-1]], []) for lay in layers]
+            self.keys = [[name for name, _ in hidden[0]], [layers[0][-1][0]]]
+        else:
+            raise HopperError(f"hydra/launcher=vectorized supports MLP and dueling Q networks, "
+                              f"not {type(first).__name__}")
+        self.act = ACTIVATIONS[activation]()
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for i in range(len(hidden[0])):
+            self.weights.append(nn.Parameter(torch.stack([h[i][1].weight.detach().T for h in hidden]).contiguous()))
+            self.biases.append(nn.Parameter(torch.stack([h[i][1].bias.detach()[None] for h in hidden]).contiguous()))
+        head_w = [torch.cat([m.weight.detach().T for _, m in a + v], dim=1) for a, v in heads]
+        head_b = [torch.cat([m.bias.detach() for _, m in a + v])[None] for a, v in heads]
+        self.weights.append(nn.Parameter(torch.stack(head_w).contiguous()))
+        self.biases.append(nn.Parameter(torch.stack(head_b).contiguous()))
+        self.num_agents = len(nets)
+        # ParameterList indexing costs ~10 us a call; a tuple of the same Parameter objects is
+        # read once per layer per forward (deepcopy keeps it pointing at the copy's parameters)
+        self.layers = tuple(zip(self.weights, self.biases, strict=True))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = x
+        for w, b in self.layers[:-1]:
+            h = self.act(torch.baddbmm(b, h, w))
+        out = torch.baddbmm(self.layers[-1][1], h, self.layers[-1][0])
+        if not self.dueling:
+            return out
+        advantage, value = out[..., :-1], out[..., -1:]
+        return value + advantage - advantage.mean(dim=-1, keepdim=True)  # DuelingMlpDQNet's combination
+
+    def tensors_of(self, k: int, tensors: list[torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
+        """Agent k's slices of ``tensors`` (default: the parameters; or e.g. optimiser state laid
+        out like them) under the single network's ``state_dict`` keys."""
+        tensors = list(self.parameters()) if tensors is None else tensors
+        n = len(self.weights)
+        ws, bs = tensors[:n], tensors[n:]
+        out: dict[str, torch.Tensor] = {}
+        for name, w, b in zip(self.keys[0], ws[:-1], bs[:-1], strict=True):
+            out[f"{name}.weight"], out[f"{name}.bias"] = w[k].T.clone(), b[k, 0].clone()
+        if self.dueling:
+            w, b = ws[-1][k], bs[-1][k, 0]
+            out["advantage.0.weight"], out["advantage.0.bias"] = w[:, :-1].T.clone(), b[:-1].clone()
+            out["value.0.weight"], out["value.0.bias"] = w[:, -1:].T.clone(), b[-1:].clone()
+        else:
+            out[f"{self.keys[1][0]}.weight"], out[f"{self.keys[1][0]}.bias"] = ws[-1][k].T.clone(), bs[-1][k, 0].clone()
+        return out
+
+    def state_dict_of(self, k: int) -> dict[str, torch.Tensor]:
+        """Agent k's network as the single network's ``state_dict`` (loads into ``make_qnet``)."""
+        with torch.no_grad():
+            return self.tensors_of(k)
+
+
+class BatchedReplay:
+    """K replay memories of ``capacity`` transitions each, one row per agent, written in lockstep
+    (every agent stores one transition per frame, so one write cursor serves all).
+
+    Stored per transition: the flat cell (observations are looked up in the observation table,
+    8 floats fewer per entry), action, reward, next cell and termination. ``sampler`` is a
+    :class:`BatchedPrioritizedSampler` or ``None`` (uniform), so :func:`hopper_rl.agents.anneal_beta`
+    works on this object as on a TorchRL buffer."""
+
+    FIELDS = {"state": torch.int64, "action": torch.int64, "reward": torch.float32, "next_state": torch.int64,
+              "terminated": torch.bool}
+
+    def __init__(self, num_agents: int, capacity: int, batch_size: int,
+                 sampler: BatchedPrioritizedSampler | None = None) -> None:
+        self.capacity, self.batch_size, self.sampler = int(capacity), int(batch_size), sampler
+        self.data = {k: torch.zeros(num_agents, self.capacity, dtype=t) for k, t in self.FIELDS.items()}
+        self.cursor = 0
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def extend(self, **values: torch.Tensor) -> int:
+        """Store one transition per agent (``values``: ``[K]`` tensors); returns the slot."""
+        slot = self.cursor
+        for key, value in values.items():
+            self.data[key][:, slot] = value
+        self.cursor = (slot + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+        if self.sampler is not None:
+            self.sampler.extend(slot)
+        return slot
+
+    def sample(self, uniform: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor | None]:
+        """One minibatch per agent from ``uniform`` ``[K, B]`` draws in [0, 1) (each agent's own):
+        ``(index [K, B], batch, importance weights [K, B] or None)``."""
+        if self.sampler is None:
+            index = (uniform * self.size).long().clamp_(max=self.size - 1)
+            weight = None
+        else:
+            index, info = self.sampler.sample_from_uniform(uniform, self.size)
+            weight = info["priority_weight"]
+        return index, {k: v.gather(1, index) for k, v in self.data.items()}, weight
+
+
+class BatchedPrioritizedSampler(Sampler):
+    """K independent prioritized samplers (Eq. 16-17), with TorchRL's ``PrioritizedSampler``
+    semantics per agent: stored priority ``(p + eps) ** alpha``; new entries get the largest raw
+    priority seen so far (1 before any update); ``P(i) = stored_i / sum``; importance weight
+    ``(stored_i / min stored) ** -beta``.
+
+    Why not TorchRL's: its sum tree is one C++ tree per buffer, so K agents cost K sampler calls
+    per learning step (see the module docstring); there is no batched sum tree in TorchRL 0.15.
+    This is the smallest batched replacement: priorities ``[K, blocks, block]`` with per-block sums
+    and minima, recomputed exactly from the block whenever one of its entries changes (no running
+    sums, so no drift). Sampling draws a block by the cumulative block sums, then an entry by the
+    block's cumulative priorities: two ``searchsorted`` per minibatch for all K agents. Sums are
+    float64 so the search meets float32 rounding only at the very last ulp; an index that lands
+    past the written entries (an all-zero tail) is clamped back to the last written one, as
+    TorchRL steps back over zero-priority leaves."""
+
+    def __init__(self, num_agents: int, capacity: int, alpha: float, beta: float, eps: float = 1e-8,
+                 block: int = 128, generators: list[torch.Generator] | None = None) -> None:
+        if alpha < 0 or beta < 0:
+            raise HopperError(f"replay.alpha and replay.beta must be >= 0, got {alpha}, {beta}")
+        self.num_agents, self.capacity = int(num_agents), int(capacity)
+        self.alpha, self.beta, self.eps = float(alpha), float(beta), float(eps)
+        self.block = int(block)
+        self.blocks = -(-self.capacity // self.block)
+        self.generators = generators
+        self._empty()
+
+    # -- state ---------------------------------------------------------------------------------
+    def _empty(self) -> None:
+        k = self.num_agents
+        self.priority = torch.zeros(k, self.blocks * self.block, dtype=torch.float32)
+        self.block_sum = torch.zeros(k, self.blocks, dtype=torch.float64)
+        self.block_min = torch.full((k, self.blocks), torch.inf, dtype=torch.float32)
+        self.max_priority = torch.ones(k)  # raw; TorchRL's default before any update
+        self.rows = torch.arange(k)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"priority": self.priority.clone(), "block_sum": self.block_sum.clone(),
+                "block_min": self.block_min.clone(), "max_priority": self.max_priority.clone()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        for key in ("priority", "block_sum", "block_min", "max_priority"):
+            getattr(self, key).copy_(state_dict[key])
+
+    def dumps(self, path: Any) -> None:
+        torch.save(self.state_dict(), path)
+
+    def loads(self, path: Any) -> None:
+        self.load_state_dict(torch.load(path, weights_only=True))
+
+    @property
+    def default_priority(self) -> torch.Tensor:
+        return self.max_priority
+
+    # -- writes ----------------------------------------------------------------------------------
+    def _blocks_of(self, blk: torch.Tensor) -> torch.Tensor:
+        """The entries of blocks ``blk [K, n]`` (agent k's own blocks): ``[K, n, block]``."""
+        flat = (self.rows[:, None] * self.blocks + blk).reshape(-1)
+        rows = self.priority.view(self.num_agents * self.blocks, self.block).index_select(0, flat)
+        return rows.view(*blk.shape, self.block)
+
+    def _refresh(self, index: torch.Tensor) -> None:
+        """Recompute the sums and minima of the blocks holding ``index`` ([K, n] entry indices)."""
+        blk = index // self.block
+        rows = self._blocks_of(blk)
+        written = torch.where(rows > 0, rows, torch.inf)  # unwritten (zero) entries are no minimum
+        # duplicate blocks in a row get the same value, so the scatter order does not matter
+        self.block_sum.scatter_(1, blk, rows.sum(-1, dtype=torch.float64))
+        self.block_min.scatter_(1, blk, written.min(-1).values)
+
+    def extend(self, index: int) -> None:
+        """A new transition at slot ``index`` of every agent's memory: the default priority."""
+        self.priority[:, index] = (self.default_priority + self.eps).pow(self.alpha)
+        b = index // self.block
+        rows = self.priority[:, b * self.block: (b + 1) * self.block]
+        self.block_sum[:, b] = rows.sum(-1, dtype=torch.float64)
+        self.block_min[:, b] = torch.where(rows > 0, rows, torch.inf).min(-1).values
+
+    @torch.no_grad()
+    def update_priority(self, index: torch.Tensor, priority: torch.Tensor, *, storage: Any = None) -> None:
+        """Set raw priorities ``priority [K, n]`` at ``index [K, n]`` (agent k's row only)."""
+        priority = priority.detach().to(torch.float32)
+        self.max_priority = torch.maximum(self.max_priority, priority.max(dim=1).values)
+        self.priority.scatter_(1, index, (priority + self.eps).pow(self.alpha))
+        self._refresh(index)
+
+    # -- sampling --------------------------------------------------------------------------------
+    def sample_from_uniform(self, uniform: torch.Tensor, size: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Indices ``[K, B]`` drawn with probability ``stored_i / sum`` from ``uniform [K, B]`` in
+        [0, 1), and their importance weights; ``size``: entries written so far."""
+        if size <= 0:
+            raise RuntimeError("cannot sample from an empty replay memory")
+        cum_blocks = self.block_sum.cumsum(1)
+        mass = uniform.to(torch.float64) * cum_blocks[:, -1:]
+        blk = torch.searchsorted(cum_blocks, mass, right=True).clamp_(max=self.blocks - 1)
+        rest = mass - (cum_blocks.gather(1, blk) - self.block_sum.gather(1, blk))
+        within = self._blocks_of(blk).cumsum(-1, dtype=torch.float64)  # [K, B, block]
+        pos = torch.searchsorted(within, rest.unsqueeze(-1), right=True).squeeze(-1).clamp_(max=self.block - 1)
+        index = (blk * self.block + pos).clamp_(max=size - 1)
+        stored = self.priority.gather(1, index)
+        p_min = self.block_min.min(dim=1, keepdim=True).values
+        return index, {"priority_weight": (stored / p_min).pow(-self.beta)}
+
+    def sample(self, storage: Any, batch_size: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The ``Sampler`` interface: ``batch_size`` draws per agent from its own generator
+        (``generators``, one per agent); ``storage`` only gives the number of entries written."""
+        if self.generators is None:
+            raise RuntimeError("BatchedPrioritizedSampler.sample needs one generator per agent")
+        uniform = torch.stack([torch.rand(batch_size, generator=g) for g in self.generators])
+        return self.sample_from_uniform(uniform, len(storage))

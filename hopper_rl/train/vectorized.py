@@ -1,0 +1,531 @@
+"""Many seeds in one process: K independent agents of the paper's family trained in lockstep.
+
+``python -m hopper_rl.run -m +exp=terrainB seed='range(16)' hydra/launcher=vectorized`` hands the
+sweep's jobs to :func:`train_group` (through the launcher plugin in ``hydra_plugins/``). Each job
+keeps its own run directory with the files a single-seed run writes (``summary.json``,
+``episodes.csv``, ``evals.csv``, ``checkpoint.pt``, ``recording.rrd``), in the same formats.
+
+What is shared and what is not. Agent k has its own Q network, target network, optimiser state,
+replay memory with its PER priorities, ε, rover, episode counters, evaluations and random stream
+(a ``torch.Generator`` seeded with its job's ``seed`` and nothing else). They are stored stacked
+along a leading agent dimension and stepped by the same tensor ops (``hopper_rl.agents.batched``
+explains why that keeps them independent); nothing one agent does changes another's numbers, and
+an agent's results do not depend on which or how many agents share its group (tested).
+
+The algorithm per agent is the single-seed loop's (``hopper_rl/train/loop.py``) for one rover,
+one frame per batch: ε-greedy action (EGreedyModule's schedule, stepped once per update), one
+environment step, the transition stored with PER's default priority, then ``updates_per_batch``
+Double-DQN / dueling updates once the memory holds ``max(learning_starts, batch_size)``
+transitions (TD0 target ``r + γ (1 - terminated) Q_target(s', a*)``, loss ``w · td²`` reduced per
+``agent.loss_reduction``, priorities ``|td|``, β annealed to ``beta_end``, target copied every
+``target_update_interval`` updates), greedy evaluations every ``eval.every_frames`` frames. Its
+random draws come from its own stream, not the global generators, so a vectorised run and a
+single-seed run with the same seed are two samples of the same process, not the same numbers.
+
+The rovers: each job's ``HopperEnv`` supplies its transition and observation tables; the K tables
+are concatenated (agent k's cells are offset by the cells before it), so one gather steps every
+rover, on the same or on different maps. The environment's TorchRL ``step`` would build a
+TensorDict per frame (about a third of a K = 16 step), so its raw tables are used, as the greedy
+evaluation does.
+
+Not supported (a one-line error): Q tables and ``agent=fast``'s extras (learning reward,
+duplicate weights, the stopping rule), several rovers per agent, more than one frame per batch,
+and losses other than l2. Interruption (SIGINT/SIGTERM) stops the group at the end of the current
+frame with CSV logs and recordings closed and no checkpoint or summary for its jobs; resuming
+the sweep (``resume=true``) keeps the finished jobs and runs the others again from frame 0, which
+gives the same results (same seeds, same draws).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torchrl.checkpoint import StopOnSignal
+from tqdm import tqdm
+
+from hopper_rl.agents import anneal_beta, make_qnet
+from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet, BatchedReplay
+from hopper_rl.agents.loss import OPTIMIZERS
+from hopper_rl.env import make_env
+from hopper_rl.errors import HopperError
+from hopper_rl.record import make_recorder
+from hopper_rl.train.checkpoint import FORMAT, atomic_save, config_changes, load_checkpoint, terrain_state
+from hopper_rl.train.evaluation import greedy_rollout
+from hopper_rl.train.inputs import Inputs
+from hopper_rl.train.metrics import EPISODE_FIELDS, EVAL_FIELDS, Convergence, CsvLog
+
+__all__ = ["GroupInterrupted", "Job", "finished_summary", "group_key", "train_group"]
+
+CHECKPOINT = "checkpoint.pt"
+SUMMARY = "summary.json"
+# Keys that may differ between the jobs of one group: each agent has its own seed and its own map.
+PER_AGENT_KEYS = ("seed", "terrain")
+RANDOM_COLUMNS = 3  # per agent and frame: ε coin, random action, random start cell; then minibatch draws
+BLOCK_FRAMES = 256  # random draws are taken from each agent's generator this many frames at a time
+
+
+@dataclass
+class Job:
+    """One sweep job: its composed config, run directory, name (Hydra's override_dirname) and inputs."""
+
+    cfg: DictConfig
+    run_dir: Path
+    run_name: str
+    inputs: Inputs
+
+
+class GroupInterrupted(BaseException):
+    """SIGINT/SIGTERM stopped a group; its unfinished jobs have no checkpoint or summary.
+
+    A ``BaseException`` like ``KeyboardInterrupt``: Hydra's job runner must not swallow it."""
+
+    def __init__(self, signal_name: str, frames: int, total: int) -> None:
+        self.exit_code = 130 if signal_name == "SIGINT" else 143
+        super().__init__(f"interrupted by {signal_name} at frame {frames} of {total} (per agent)")
+
+
+def group_key(cfg: DictConfig) -> str:
+    """Jobs with equal keys can be trained as one group: their configs agree but for the seed and
+    the map (with observations that do not depend on the map's size)."""
+    tree = OmegaConf.to_container(cfg, resolve=True)
+    drop = ["seed", "resume"] + ([] if cfg.env.observation in ("onehot", "index") else ["terrain"])
+    return json.dumps({k: v for k, v in tree.items() if k not in drop}, sort_keys=True, default=str)
+
+
+def check_supported(cfg: DictConfig) -> None:
+    """What the vectorised engine runs; everything else is a one-line error naming the setting."""
+    a = cfg.agent
+    unsupported = [
+        (bool(a.get("table", False)), "agent.table (Q tables)"),
+        (bool(a.get("learning_reward")), "agent.learning_reward"),
+        (bool(a.get("dedup_weights", False)), "agent.dedup_weights"),
+        (int(cfg.eval.stop_when_stable) != 0, "eval.stop_when_stable"),
+        (int(cfg.env.num_envs) != 1, f"env.num_envs={cfg.env.num_envs} (one rover per agent)"),
+        (int(cfg.collector.steps_per_batch) != 1, "collector.steps_per_batch != 1"),
+        (str(a.loss) != "l2", f"agent.loss={a.loss} (l2 only)"),
+        (str(a.get("loss_reduction", "mean")) not in ("mean", "sum"), "agent.loss_reduction"),
+        (str(a.optimizer) not in OPTIMIZERS, f"agent.optimizer={a.optimizer}"),
+    ]
+    bad = [name for flag, name in unsupported if flag]
+    if bad:
+        raise HopperError(f"hydra/launcher=vectorized does not support {', '.join(bad)}; "
+                          f"run these jobs with another launcher")
+
+
+def write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def finished_summary(job: Job) -> dict | None:
+    """The job's summary if ``resume=true`` finds it finished (it is then not trained again);
+    None if it is to be trained. Refuses, like the single-seed loop, a directory holding another
+    launcher's unfinished run (it cannot be continued here) or a finished one whose settings or map
+    differ from this job's."""
+    path, resume = job.run_dir / CHECKPOINT, bool(job.cfg.get("resume", False))
+    if not path.exists():
+        return None
+    try:
+        ckpt = load_checkpoint(path)
+    except HopperError:
+        if resume:
+            raise
+        return None
+    status = ckpt.get("status", "finished")
+    if status != "finished":
+        how = ("resume it without hydra/launcher=vectorized" if resume
+               else "add resume=true and drop hydra/launcher=vectorized to continue it")
+        raise HopperError(f"{path} holds an unfinished single-seed run ({status} at frame {ckpt.get('frames')}): {how}")
+    if not resume:
+        return None
+    changes = config_changes(ckpt["config"], OmegaConf.to_container(job.cfg, resolve=True))
+    if changes:
+        raise HopperError(f"cannot resume {path}: settings differ from the checkpoint's ({'; '.join(changes[:3])})")
+    if ckpt["terrain"] != terrain_state(job.inputs.terrain):
+        raise HopperError(f"cannot resume {path}: the terrain differs from the checkpoint's (map file changed?)")
+    summary = ckpt.get("summary")
+    if summary is None:
+        raise HopperError(f"{path}: finished checkpoint without a summary")
+    if not (job.run_dir / SUMMARY).exists():
+        write_json(job.run_dir / SUMMARY, summary)
+    return summary
+
+
+class Rovers:
+    """One rover per agent, each on its own job's map: the jobs' transition tables concatenated."""
+
+    def __init__(self, jobs: list[Job]) -> None:
+        self.envs = [make_env(j.cfg.env, j.inputs.terrain, seed=int(j.cfg.seed), num_envs=1) for j in jobs]
+        dims = {e.observations.shape[1] for e in self.envs}
+        if len(dims) != 1:
+            raise HopperError(f"a vectorised group needs one observation size, got {sorted(dims)}")
+        sizes = torch.tensor([e.terrain.levels.size for e in self.envs])
+        self.offset = torch.cumsum(sizes, 0) - sizes
+        t = [e.table for e in self.envs]
+        off = [int(o) for o in self.offset]
+        self.next_state = torch.cat([torch.as_tensor(x.next_state) + o for x, o in zip(t, off, strict=True)])
+        self.reward = torch.cat([torch.as_tensor(x.reward, dtype=torch.float32) for x in t])
+        self.terminal = torch.cat([torch.as_tensor(x.terminal) for x in t])
+        self.goal_hit = torch.cat([torch.as_tensor(x.reached_goal) for x in t])
+        self.obs = torch.cat([e.observations for e in self.envs])
+        self.start = torch.tensor([e.terrain.index(e.terrain.start) for e in self.envs]) + self.offset
+        self.random_start = torch.tensor([e.start_mode == "random" for e in self.envs])
+        goal = [e.terrain.index(e.terrain.goal) for e in self.envs]
+        self.pool_size = sizes - 1  # random starts: any cell but the goal
+        self.goal_local = torch.tensor(goal)
+        self.max_steps = torch.tensor([e.max_steps for e in self.envs])
+        width = max(int(s) for s in sizes)  # per-agent observation tables, padded, for evaluations
+        self.eval_obs = torch.zeros(len(jobs), width, self.obs.shape[1])
+        for k, e in enumerate(self.envs):
+            self.eval_obs[k, : e.observations.shape[0]] = e.observations
+        self.state = self.start.clone()
+        self.steps = torch.zeros(len(jobs), dtype=torch.int64)
+
+    def draw_start(self, uniform: torch.Tensor) -> torch.Tensor:
+        """Start cells (global indices) from ``uniform [K]``: fixed, or uniform over all cells but the goal."""
+        pick = (uniform * self.pool_size).long().clamp_(max=self.pool_size - 1)
+        pick = pick + (pick >= self.goal_local).long()  # skip the goal
+        return torch.where(self.random_start, pick + self.offset, self.start)
+
+    def step(self, action: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        s = self.state
+        nxt, reward, term, goal = self.next_state[s, action], self.reward[s, action], self.terminal[s, action], \
+            self.goal_hit[s, action]
+        self.steps += 1
+        truncated = (self.steps >= self.max_steps) & ~term
+        return nxt, reward, term, goal, term | truncated
+
+
+class Learners:
+    """The K agents' learning state: networks, optimiser, replay memories, ε and counters."""
+
+    def __init__(self, jobs: list[Job], obs_dim: int) -> None:
+        cfg = jobs[0].cfg
+        a, r = cfg.agent, cfg.replay
+        nets = []
+        for j in jobs:  # agent k's initial weights: what make_qnet gives under its own seed
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(int(j.cfg.seed))
+                nets.append(make_qnet(j.cfg.agent, obs_dim, j.inputs.terrain.levels.size))
+        k = len(jobs)
+        self.net = BatchedQNet(nets, str(a.activation))
+        self.target = copy.deepcopy(self.net).requires_grad_(False)
+        self.optim = OPTIMIZERS[str(a.optimizer)](self.net.parameters(), lr=float(a.lr))
+        self.double, self.gamma = bool(a.double), float(a.gamma)
+        self.mean = str(a.get("loss_reduction", "mean")) == "mean"
+        self.batch_size, self.interval = int(a.batch_size), int(a.target_update_interval)
+        self.updates_per_frame = int(a.updates_per_batch)
+        self.learning_starts = max(int(a.learning_starts), self.batch_size)
+        sampler = None
+        if r.kind == "prioritized":
+            sampler = BatchedPrioritizedSampler(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
+        self.replay = BatchedReplay(k, int(r.size), self.batch_size, sampler)
+        self.eps_init = torch.tensor(float(a.eps_init), dtype=torch.float32)
+        self.eps_end = torch.tensor(float(a.eps_end), dtype=torch.float32)
+        self.eps_delta = (self.eps_init - self.eps_end) / int(a.eps_anneal_steps)  # as EGreedyModule.step
+        self.eps = self.eps_init.expand(k).clone()
+        self.updates = 0
+        self.loss_sum = torch.zeros(k, dtype=torch.float64)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, coin: torch.Tensor, random_action: torch.Tensor) -> torch.Tensor:
+        greedy = self.net(obs.unsqueeze(1)).squeeze(1).argmax(-1)
+        return torch.where(coin < self.eps, (random_action * 4).long().clamp_(max=3), greedy)
+
+    @torch.no_grad()
+    def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor,
+                  q_next: torch.Tensor | None = None) -> torch.Tensor:
+        """``r + γ (1 - terminated) Q_target(s', a*)``; ``next_obs [K, n, D]``, the rest ``[K, n]``."""
+        q_target = self.target(next_obs)
+        chooser = (self.net(next_obs) if q_next is None else q_next) if self.double else q_target
+        best = q_target.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
+        return reward + self.gamma * (~terminated).float() * best
+
+    def learn(self, obs_table: torch.Tensor, uniform: torch.Tensor, new: tuple | None) -> torch.Tensor | None:
+        """One update of every agent from its own minibatch (``uniform [K, B]``); with ``new`` =
+        ``(reward, next_obs, terminated)`` of the frame just collected, also returns its TD target
+        under the pre-update networks (the accumulated Qtarget), from the same forward pass."""
+        b = self.batch_size
+        index, batch, weight = self.replay.sample(uniform)
+        s, s2 = obs_table[batch["state"]], obs_table[batch["next_state"]]
+        extra = [] if new is None else [new[1].unsqueeze(1)]
+        q = self.net(torch.cat([s, s2, *extra], 1))
+        q_next = q[:, b:].detach()
+        reward = batch["reward"] if new is None else torch.cat([batch["reward"], new[0][:, None]], 1)
+        terminated = batch["terminated"] if new is None else torch.cat([batch["terminated"], new[2][:, None]], 1)
+        y = self.td_target(reward, torch.cat([s2, *extra], 1), terminated, q_next)
+        td = q[:, :b].gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1) - y[:, :b]
+        per_item = td.pow(2) if weight is None else td.pow(2) * weight
+        loss = per_item.mean(1) if self.mean else per_item.sum(1)
+        self.optim.zero_grad(set_to_none=True)
+        loss.sum().backward()  # a sum: each agent's gradient is its own loss's
+        self.optim.step()
+        if self.replay.sampler is not None:
+            self.replay.sampler.update_priority(index, td.detach().abs())
+        self.updates += 1
+        self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
+        if self.updates % self.interval == 0:
+            with torch.no_grad():
+                for t, p in zip(self.target.parameters(), self.net.parameters(), strict=True):
+                    t.copy_(p)
+        self.loss_sum += loss.detach().double()
+        return None if new is None else y[:, b]
+
+    def optimizer_state_of(self, k: int) -> dict:
+        """Agent k's slice of the optimiser state, in ``torch.optim``'s format for its own network."""
+        params = list(self.net.parameters())
+        keys = list(self.net.state_dict_of(k))
+        state = self.optim.state_dict()
+        per_param: dict[str, list] = {}
+        for name in ("square_avg", "exp_avg", "exp_avg_sq", "momentum_buffer"):
+            if all(name in state["state"].get(i, {}) for i in range(len(params))):
+                per_param[name] = [state["state"][i][name] for i in range(len(params))]
+        sliced = {name: self.net.tensors_of(k, tensors) for name, tensors in per_param.items()}
+        step = state["state"].get(0, {}).get("step")
+        out = {i: {**({"step": step.clone()} if step is not None else {}),
+                   **{name: sliced[name][key] for name in sliced}} for i, key in enumerate(keys)}
+        return {"state": out, "param_groups": [{**g, "params": list(range(len(keys)))} for g in state["param_groups"]]}
+
+
+@dataclass
+class AgentLog:
+    """One agent's outputs: CSV logs, recorder, episode counters, evaluations."""
+
+    job: Job
+    episodes_log: CsvLog
+    evals_log: CsvLog
+    recorder: Any
+    episodes: int = 0
+    first_success: dict | None = None
+    convergence: Convergence = field(default_factory=Convergence)
+    greedy: Any = None
+    values: torch.Tensor | None = None
+
+    def close(self) -> None:
+        for part in (self.episodes_log, self.evals_log):
+            part.close()
+        self.recorder.close()
+
+
+def _open_logs(jobs: list[Job]) -> list[AgentLog]:
+    logs: list[AgentLog] = []
+    try:
+        for j in jobs:
+            for stale in [j.run_dir / SUMMARY, j.run_dir / CHECKPOINT, *j.run_dir.glob("*.resume*.rrd")]:
+                stale.unlink(missing_ok=True)  # a fresh start: earlier results must not sit beside it
+            recorder = make_recorder(OmegaConf.to_container(j.cfg.record, resolve=True), j.run_dir, j.run_name)
+            log = AgentLog(j, CsvLog(j.run_dir / "episodes.csv", EPISODE_FIELDS),
+                           CsvLog(j.run_dir / "evals.csv", EVAL_FIELDS), recorder)
+            logs.append(log)
+            recorder.start(j.inputs.terrain, j.inputs.plan.min_energy.path)
+    except BaseException:
+        for log in logs:
+            log.close()
+        raise
+    return logs
+
+
+def train_group(jobs: list[Job]) -> list[dict]:
+    """Train the jobs' agents together; write every job's outputs; return their summaries (in order).
+
+    Raises :class:`HopperError` on a setting the engine does not run, :class:`GroupInterrupted`
+    after SIGINT/SIGTERM."""
+    if not jobs:
+        return []
+    for j in jobs:
+        check_supported(j.cfg)
+    keys = {group_key(j.cfg) for j in jobs}
+    if len(keys) != 1:
+        raise HopperError("a vectorised group's jobs must differ only in seed and terrain")
+    for j in jobs:
+        j.run_dir.mkdir(parents=True, exist_ok=True)
+    rovers = Rovers(jobs)
+    learners = Learners(jobs, rovers.obs.shape[1])
+    logs = _open_logs(jobs)
+    try:
+        with StopOnSignal() as stop:
+            run = _GroupRun(jobs, rovers, learners, logs, stop)
+            run.loop()
+        if stop.requested and run.frames < run.total:
+            raise GroupInterrupted(str(stop.signal_name), run.frames, run.total)
+        summaries = run.finish()
+    finally:
+        for log in logs:
+            log.close()
+    for k, (j, log, s) in enumerate(zip(jobs, logs, summaries, strict=True)):
+        _save(j, log, learners, k, s, rovers.obs.shape[1])
+    return summaries
+
+
+class _GroupRun:
+    """The lockstep loop over frames: act -> step -> store -> learn -> track -> evaluate."""
+
+    def __init__(self, jobs: list[Job], rovers: Rovers, learners: Learners, logs: list[AgentLog],
+                 stop: StopOnSignal) -> None:
+        self.jobs, self.rovers, self.learners, self.logs, self.stop = jobs, rovers, learners, logs, stop
+        cfg = jobs[0].cfg
+        self.cfg, self.k = cfg, len(jobs)
+        self.total = int(cfg.collector.total_frames)
+        self.eval_every = int(cfg.eval.every_frames)
+        self.frames = 0
+        self.generators = [torch.Generator().manual_seed(int(j.cfg.seed)) for j in jobs]
+        self.columns = RANDOM_COLUMNS + learners.batch_size * learners.updates_per_frame
+        self.block: torch.Tensor | None = None
+        self.ret = torch.zeros(self.k)
+        self.qtarget = torch.zeros(self.k)
+        self.loss_mark = torch.zeros(self.k, dtype=torch.float64)
+        self.count_mark = torch.zeros(self.k, dtype=torch.int64)
+        self.recording = any(str(j.cfg.record.mode).lower() != "off" for j in jobs)
+        # each rover's cells in its current episode (local indices), for recorded trajectories:
+        # one indexed write per frame instead of K Python appends
+        self.agents = torch.arange(self.k)
+        self.history = torch.zeros(int(rovers.max_steps.max()) + 1, self.k, dtype=torch.int64)
+        self.history[0] = rovers.state - rovers.offset
+        self.t0 = time.perf_counter()
+        self.wall = 0.0
+
+    def draws(self) -> torch.Tensor:
+        """This frame's uniform draws ``[K, columns]``, each row from its own agent's generator."""
+        t = self.frames % BLOCK_FRAMES
+        if t == 0:
+            self.block = torch.stack([torch.rand(BLOCK_FRAMES, self.columns, generator=g) for g in self.generators], 1)
+        return self.block[t]
+
+    def loop(self) -> None:
+        rv, ln = self.rovers, self.learners
+        bar = tqdm(total=self.total * self.k, unit="frame", disable=not self.cfg.progress, dynamic_ncols=True,
+                   mininterval=0.5 if sys.stderr.isatty() else 10.0)
+        while self.frames < self.total and not self.stop.requested:
+            u = self.draws()
+            obs = rv.obs[rv.state]
+            action = ln.act(obs, u[:, 0], u[:, 1])
+            nxt, reward, term, goal, done = rv.step(action)
+            ln.replay.extend(state=rv.state, action=action, reward=reward, next_state=nxt, terminated=term)
+            self.frames += 1
+            y = None
+            if len(ln.replay) >= ln.learning_starts and ln.updates_per_frame:
+                b = ln.batch_size
+                if ln.replay.sampler is not None:
+                    anneal_beta(ln.replay, self.cfg.replay, self.frames, self.total)
+                for i in range(ln.updates_per_frame):
+                    new = (reward, rv.obs[nxt], term) if i == 0 else None
+                    out = ln.learn(rv.obs, u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], new)
+                    y = out if i == 0 else y
+            if y is None:
+                y = ln.td_target(reward[:, None], rv.obs[nxt].unsqueeze(1), term[:, None]).squeeze(1)
+            self.track(reward, y, nxt, term & goal, done)
+            rv.state = torch.where(done, rv.draw_start(u[:, 2]), nxt)
+            rv.steps = torch.where(done, 0, rv.steps)
+            if self.recording:
+                self.history[0] = torch.where(done, rv.state - rv.offset, self.history[0])
+            if self.frames % self.eval_every == 0:
+                self.evaluate()
+            if self.frames % 1000 == 0:
+                bar.update(1000 * self.k)
+        self.wall = time.perf_counter() - self.t0
+        bar.close()
+
+    def track(self, reward: torch.Tensor, y: torch.Tensor, nxt: torch.Tensor, success: torch.Tensor,
+              done: torch.Tensor) -> None:
+        """Running returns and accumulated Qtargets; a row per finished episode (as EpisodeTracker)."""
+        self.ret += reward
+        self.qtarget += y
+        if self.recording:
+            self.history[self.rovers.steps, self.agents] = nxt - self.rovers.offset
+        if not bool(done.any()):
+            return
+        ln, seconds = self.learners, round(time.perf_counter() - self.t0, 3)
+        for k in done.nonzero().flatten().tolist():
+            log = self.logs[k]
+            count = ln.updates - int(self.count_mark[k])
+            loss = float(ln.loss_sum[k] - self.loss_mark[k]) / count if count else math.nan
+            log.episodes += 1
+            row = {"episode": log.episodes, "frames": self.frames, "seconds": seconds,
+                   "steps": int(self.rovers.steps[k]), "return": float(self.ret[k]), "success": int(success[k]),
+                   "epsilon": float(ln.eps[k]), "loss": float(loss), "qtarget": float(self.qtarget[k])}
+            if row["success"] and log.first_success is None:
+                log.first_success = {"frames": self.frames, "episode": log.episodes, "seconds": seconds}
+            log.episodes_log.write([row])
+            log.recorder.log_episodes([row])
+            if self.recording:
+                cells = self.history[: row["steps"] + 1, k].tolist()
+                log.recorder.log_trajectory(log.episodes, self.frames, [log.job.inputs.terrain.cell(c) for c in cells])
+        self.ret[done] = 0.0
+        self.qtarget[done] = 0.0
+        self.loss_mark[done] = ln.loss_sum[done]
+        self.count_mark[done] = ln.updates
+
+    @torch.no_grad()
+    def evaluate(self) -> None:
+        """Every agent's greedy path from one forward pass over all agents' observation tables."""
+        q_all = self.learners.net(self.rovers.eval_obs)
+        seconds = round(time.perf_counter() - self.t0, 3)
+        for k, log in enumerate(self.logs):
+            env, plan = self.rovers.envs[k], log.job.inputs.plan
+            q = q_all[k, : env.observations.shape[0]]
+            greedy = greedy_rollout(q, env, self.learners.gamma)
+            new_values = q.max(-1).values
+            start = env.terrain.index(env.terrain.start)
+            change = math.inf if log.values is None else float((new_values[start] - log.values[start]).abs())
+            log.greedy, log.values = greedy, new_values
+            gap = None if greedy.energy is None else round(greedy.energy - plan.min_energy.energy, 9)
+            row = {"episode": log.episodes, "frames": self.frames, "seconds": seconds,
+                   "reached": int(greedy.reached), "energy": greedy.energy, "steps": greedy.steps,
+                   "discounted_return": greedy.discounted_return, "energy_gap": gap,
+                   "value_change": change, "path": json.dumps([list(c) for c in greedy.path])}
+            log.convergence.add({**row, "path": greedy.path, "reached": greedy.reached})
+            log.evals_log.write([row])
+            log.recorder.log_greedy(log.episodes, self.frames, greedy.path, greedy.reached, greedy.energy)
+
+    def finish(self) -> list[dict]:
+        if not self.logs[0].convergence.evals or self.logs[0].convergence.evals[-1]["frames"] != self.frames:
+            self.evaluate()
+        wall = max(self.wall, 1e-9)
+        out = []
+        for log in self.logs:
+            j, plan, greedy = log.job, log.job.inputs.plan, log.greedy
+            oracle = {"min_energy": plan.min_energy.energy, "min_energy_steps": plan.min_energy.steps,
+                      "min_energy_path": [list(c) for c in plan.min_energy.path],
+                      "discounted_optimum": plan.discounted.value,
+                      "discounted_reaches_goal": plan.discounted.reaches_goal}
+            out.append({
+                "run_name": j.run_name, "terrain": j.inputs.terrain.name, "agent": str(j.cfg.agent.name),
+                "replay": str(j.cfg.replay.kind), "seed": int(j.cfg.seed),
+                "frames": self.frames, "episodes": log.episodes, "updates": self.learners.updates,
+                "wall_seconds": round(wall, 3), "frames_per_second": round(self.frames / wall, 1),
+                "stopped_early": False, "first_success": log.first_success,
+                "converged_episode": log.convergence.converged_episode(),
+                "greedy": greedy.to_json(),
+                "optimal": bool(greedy.reached and greedy.energy is not None
+                                and math.isclose(greedy.energy, plan.min_energy.energy, abs_tol=1e-9)),
+                "steps_ratio": round(greedy.steps / plan.min_energy.steps, 4) if greedy.reached else None,
+                "oracle": oracle, "resumes": 0,
+                # the group: wall_seconds and frames_per_second above are the group's, per agent
+                "vectorized": {"agents": self.k, "aggregate_frames_per_second": round(self.k * self.frames / wall, 1)},
+            })
+        return out
+
+
+def _save(job: Job, log: AgentLog, learners: Learners, k: int, summary: dict, obs_dim: int) -> None:
+    """The job's final checkpoint (loads into ``hopper_rl.evaluate`` like any other) and summary."""
+    atomic_save({
+        "format": FORMAT, "config": OmegaConf.to_container(job.cfg, resolve=True),
+        "qnet": learners.net.state_dict_of(k), "target": learners.target.state_dict_of(k),
+        "optimizer": learners.optimizer_state_of(k), "epsilon": float(learners.eps[k]),
+        "frames": summary["frames"], "episodes": log.episodes, "obs_dim": obs_dim,
+        "terrain": terrain_state(job.inputs.terrain), "status": "finished", "signal": None,
+        "summary": summary, "resume": None,
+    }, job.run_dir / CHECKPOINT)
+    write_json(job.run_dir / SUMMARY, summary)
+

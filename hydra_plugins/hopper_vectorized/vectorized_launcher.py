@@ -1,0 +1,162 @@
+"""A Hydra launcher that trains a sweep's jobs as vectorised groups (``hydra/launcher=vectorized``).
+
+    python -m hopper_rl.run -m +exp=terrainB seed='range(16)' hydra/launcher=vectorized
+
+Two passes over the sweep. First every job is set up the way Hydra's basic launcher sets it up
+(``hydra.core.utils.run_job``: its directory, ``.hydra/`` with the composed config, its
+``run.log``, the job callbacks), with a task that only checks the job's inputs
+(``hopper_rl.train.inputs.prepare``: settings, map, reachability). A job with bad input writes
+``failed.json`` and prints one ``error:`` line, as ``hopper_rl.run`` does, and the others go on;
+``hopper_rl.run.SweepReport`` makes the sweep exit 2 at the end. Then the good jobs are grouped
+(:func:`hopper_rl.train.vectorized.group_key`: configs equal but for ``seed`` and the map) into
+groups of at most ``max_agents`` and each group is trained by one
+:func:`~hopper_rl.train.vectorized.train_group` call, in this process, one group after another.
+Jobs that differ in anything else (agent, replay, frames, ...) are simply other groups.
+
+``resume=true``: jobs whose run directory holds a finished checkpoint are not trained again (their
+summary is returned); the others are trained from frame 0. An interrupted group (SIGINT/SIGTERM)
+leaves no checkpoints, so resuming it trains its jobs again from the start, to the same results.
+"""
+
+import json
+import logging
+import os
+import signal
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hydra.core.hydra_config import HydraConfig
+from hydra.core.utils import JobReturn, JobStatus, configure_log, filter_overrides, run_job, setup_globals
+from hydra.plugins.launcher import Launcher
+from hydra.types import HydraContext, TaskFunction
+from omegaconf import DictConfig, open_dict
+
+log = logging.getLogger(__name__)
+
+FAILED = "failed.json"  # as hopper_rl.run writes it (kept here: this plugin must import light)
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+@dataclass
+class _Prepared:
+    ret: JobReturn
+    job: Any  # hopper_rl.train.vectorized.Job, or None when the job failed on bad input
+    num: int
+
+
+class VectorizedLauncher(Launcher):
+    def __init__(self, max_agents: int = 128) -> None:
+        super().__init__()
+        if int(max_agents) < 1:
+            raise ValueError(f"hydra.launcher.max_agents must be >= 1, got {max_agents}")
+        self.max_agents = int(max_agents)
+        self.config: DictConfig | None = None
+        self.hydra_context: HydraContext | None = None
+        self.task_function: TaskFunction | None = None
+
+    def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction, config: DictConfig) -> None:
+        self.config, self.hydra_context, self.task_function = config, hydra_context, task_function
+
+    def _prepare(self, overrides: list[str], idx: int) -> _Prepared:
+        """Set the job up as the basic launcher would, checking its inputs in place of training."""
+        from hopper_rl.errors import HopperError
+        from hopper_rl.train.inputs import prepare
+        from hopper_rl.train.vectorized import Job
+
+        assert self.hydra_context is not None and self.config is not None
+        sweep_config = self.hydra_context.config_loader.load_sweep_config(self.config, overrides)
+        with open_dict(sweep_config):
+            sweep_config.hydra.job.id = idx
+            sweep_config.hydra.job.num = idx
+        holder: dict[str, Any] = {}
+
+        def check(cfg: DictConfig) -> None:
+            hc = HydraConfig.get()
+            run_dir = Path(hc.runtime.output_dir)
+            name = hc.job.override_dirname or "default"
+            (run_dir / FAILED).unlink(missing_ok=True)  # from an earlier try of this sweep
+            try:
+                holder["job"] = Job(cfg, run_dir, name, prepare(cfg))
+            except HopperError as exc:
+                _fail(run_dir, idx, list(hc.overrides.task), name, exc)
+                holder["job"] = None
+
+        ret = run_job(hydra_context=self.hydra_context, task_function=check, config=sweep_config,
+                      job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir")
+        if ret.status != JobStatus.COMPLETED:
+            ret.return_value  # noqa: B018 -- re-raises the job's own exception, as Hydra's launchers do
+        return _Prepared(ret, holder["job"], idx)
+
+    def launch(self, job_overrides: list[list[str]], initial_job_idx: int) -> list[JobReturn]:
+        setup_globals()
+        assert self.config is not None
+        configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
+        Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
+        log.info(f"Launching {len(job_overrides)} jobs as vectorised groups")
+        prepared = []
+        for i, overrides in enumerate(job_overrides):
+            idx = initial_job_idx + i
+            log.info(f"\t#{idx} : {' '.join(filter_overrides(overrides))}")
+            prepared.append(self._prepare(list(overrides), idx))
+            configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
+        self._train([p for p in prepared if p.job is not None])
+        return [p.ret for p in prepared]
+
+    def _train(self, prepared: list[_Prepared]) -> None:
+        import torch
+
+        from hopper_rl.errors import HopperError
+        from hopper_rl.train.report import format_summary
+        from hopper_rl.train.vectorized import GroupInterrupted, finished_summary, group_key, train_group
+
+        todo: dict[str, list[_Prepared]] = {}
+        for p in prepared:
+            try:
+                summary = finished_summary(p.job)
+            except HopperError as exc:
+                _fail(p.job.run_dir, p.num, list(p.ret.overrides or []), p.job.run_name, exc)
+                p.ret.return_value = None
+                continue
+            if summary is not None:
+                print(f"resume: job {p.num} ({p.job.run_name}) has finished; not trained again", file=sys.stderr)
+                p.ret.return_value = summary
+            else:
+                todo.setdefault(group_key(p.job.cfg), []).append(p)
+        groups = [g[i: i + self.max_agents] for g in todo.values() for i in range(0, len(g), self.max_agents)]
+        for n, group in enumerate(groups, 1):
+            torch.set_num_threads(int(group[0].job.cfg.threads))
+            print(f"vectorized: group {n}/{len(groups)}: {len(group)} agents (jobs "
+                  f"{', '.join(str(p.num) for p in group)})", file=sys.stderr)
+            try:
+                summaries = train_group([p.job for p in group])
+            except HopperError as exc:  # a setting the engine does not run: every job of the group failed
+                for p in group:
+                    _fail(p.job.run_dir, p.num, list(p.ret.overrides or []), p.job.run_name, exc)
+                    p.ret.return_value = None
+                continue
+            except GroupInterrupted as exc:
+                where = f"hydra.sweep.dir={self.config.hydra.sweep.dir}" if self.config else "the same sweep dir"
+                print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true "
+                      f"(finished jobs are kept, the interrupted group starts again)", file=sys.stderr)
+                sys.exit(exc.exit_code)
+            except KeyboardInterrupt:  # a second signal: stop at once
+                print("interrupted", file=sys.stderr)
+                sys.exit(128 + signal.SIGINT)
+            for p, summary in zip(group, summaries, strict=True):
+                p.ret.return_value = summary
+                progress = bool(p.job.cfg.progress)
+                print(format_summary(summary, p.job.run_dir), file=sys.stderr if progress else sys.stdout)
+
+
+def _fail(run_dir: Path, num: int, overrides: list[str], name: str, exc: Exception) -> None:
+    """What ``hopper_rl.run`` does for a sweep job with bad input: failed.json and one line."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _write_json(run_dir / FAILED, {"error": str(exc), "job": num, "overrides": overrides})
+    print(f"error: job {num} ({name}): {exc}", file=sys.stderr)
