@@ -13,9 +13,10 @@ env:
   num_envs: 1               # rovers stepped together (the paper: 1)
   max_steps: 1000           # episode step cap (truncation, not termination)
   off_map: blocked          # blocked (stay, costs a walk) | hazard (terminal, hazard reward)
-  observation: vertices     # vertices (the paper) | onehot | patch
+  observation: vertices     # vertices (the paper) | rectangle | relative | onehot | patch | index | map
   patch_radius: 2
   start_mode: fixed         # fixed (terrain.start) | random (any cell but the goal)
+  slip: 0.0                 # Eq. 3: probability that a move lands as one of the 3 other actions (uniformly)
   reward:
     walk: 0.0
     roll: -0.05

@@ -47,6 +47,7 @@ def make_env(cfg: Any, terrain: Terrain, seed: int | None = None, **overrides: A
         start_mode=str(cfg.get("start_mode", "fixed")),
         seed=seed,
         device=cfg.get("device", "cpu"),
+        slip=float(cfg.get("slip", 0.0)),
     )
     kwargs.update(overrides)
     from hopper_rl.env.hopper_env import HopperEnv

@@ -10,6 +10,16 @@ Keys: ``observation`` (float, the encoding chosen by ``observation``), ``cell`` 
 ``action`` (categorical 0..3, see ``rules.ACTION_NAMES``), ``reward``, ``done``, ``terminated``
 (goal or hazard) and ``truncated`` (the step cap ``max_steps`` was hit). Finished rovers are reset
 through TorchRL's partial ``_reset`` mask; untouched rovers keep their state.
+
+Stochastic transitions (Eq. 3), ``slip`` (default 0): at every step each rover's move, with
+probability ``slip``, lands as if one of the three *other* actions had been taken, chosen uniformly
+(each with probability ``slip / 3``); the move's kind, reward and termination are then those of the
+executed action, from the same table. The agent still sees and learns from the action it chose.
+The draws come from the environment's own seeded generator (``rng``: one uniform and one integer
+per rover per step). With ``slip == 0`` nothing is drawn and the step is exactly the deterministic
+one, so every result obtained before the option existed is unchanged. :meth:`transition` stays
+deterministic (the greedy path and the oracle checks read it);
+:mod:`hopper_rl.oracle.stochastic` solves the stochastic MDP exactly.
 """
 
 from __future__ import annotations
@@ -43,6 +53,7 @@ class HopperEnv(EnvBase):
         start_mode: str = "fixed",
         seed: int | None = None,
         device: str | torch.device = "cpu",
+        slip: float = 0.0,
     ) -> None:
         if num_envs < 1:
             raise HopperError(f"env.num_envs must be >= 1, got {num_envs}")
@@ -50,7 +61,10 @@ class HopperEnv(EnvBase):
             raise HopperError(f"env.max_steps must be >= 1, got {max_steps}")
         if start_mode not in START_MODES:
             raise HopperError(f"env.start_mode must be one of {START_MODES}, got {start_mode!r}")
+        if not 0.0 <= float(slip) < 1.0:
+            raise HopperError(f"env.slip must be in [0, 1), got {slip}")
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
+        self.slip = float(slip)
         self.terrain = terrain
         self.rewards = rewards or Rewards()
         self.off_map = check_off_map(off_map)
@@ -138,6 +152,8 @@ class HopperEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").reshape(-1).long()
+        if self.slip > 0.0:
+            action = self.slipped(action)
         state, reward, terminated = self.transition(self.state, action)
         self.state = state
         self.steps += 1
@@ -154,6 +170,14 @@ class HopperEnv(EnvBase):
             batch_size=self.batch_size,
             device=self.device,
         )
+
+    def slipped(self, action: torch.Tensor) -> torch.Tensor:
+        """The actions executed for the chosen ``action`` under ``slip`` (Eq. 3; see the module
+        docstring): each one, with probability ``slip``, replaced by one of the other three."""
+        n = action.shape[0]
+        slips = torch.rand(n, generator=self.rng, device=self.device) < self.slip
+        shift = torch.randint(1, 4, (n,), generator=self.rng, device=self.device)  # 1..3: another action
+        return torch.where(slips, (action + shift) % 4, action)
 
     # -- raw tensor access (the oracle checks, benchmarks, greedy rollouts) -------------------
     def transition(

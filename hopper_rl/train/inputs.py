@@ -85,6 +85,8 @@ def validate(cfg: DictConfig) -> None:
          f"env.observation must be one of {OBSERVATIONS}, got {_get(cfg, 'env.observation')!r}"),
         (_get(cfg, "env.start_mode") in START_MODES,
          f"env.start_mode must be one of {START_MODES}, got {_get(cfg, 'env.start_mode')!r}"),
+        (_get(cfg, "env.slip") is None or 0 <= _number(cfg, "env.slip") < 1,
+         f"env.slip must be in [0, 1), got {_get(cfg, 'env.slip')}"),
         (_get(cfg, "replay.kind") in REPLAY_KINDS,
          f"replay.kind must be one of {REPLAY_KINDS}, got {_get(cfg, 'replay.kind')!r}"),
         (str(_get(cfg, "record.mode")).lower() in RECORD_MODES,
