@@ -6,6 +6,11 @@ gather. Encodings:
 - ``vertices`` (the paper, §3.2): the four corner coordinates of the current cell,
   ``(x, y), (x+1, y), (x, y+1), (x+1, y+1)``, each scaled to ``[-1, 1]`` by the map size: 8 numbers.
   (They carry no more than the cell's position; the paper's choice, kept for fidelity.)
+- ``rectangle``: the cell's canvas rectangle by two corners, ``(x, y), (x+1, y+1)``, scaled like
+  ``vertices``: 4 numbers (the public DQN maze tutorial whose hyper-parameter names Table 2 uses reads
+  its rover as such a rectangle; a reading of "the four vertex coordinates").
+- ``relative``: the position relative to the target, ``((x - gx) / W, (y - gy) / H)``: 2 numbers
+  (that tutorial's network input, ``(agent - target) / canvas``; zero at the target).
 - ``onehot``: the cell as a one-hot vector of length ``H * W`` (a tabular agent in network form).
 - ``index``: the flat cell index ``y * W + x`` as one number, for a Q table (``agent.table``);
   one float per frame in the replay memory instead of ``H * W`` for ``onehot``.
@@ -22,7 +27,7 @@ import numpy as np
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 
-OBSERVATIONS = ("vertices", "onehot", "patch", "index")
+OBSERVATIONS = ("vertices", "onehot", "patch", "index", "rectangle", "relative")
 
 
 def _vertices(terrain: Terrain) -> np.ndarray:
@@ -32,6 +37,20 @@ def _vertices(terrain: Terrain) -> np.ndarray:
     for cx, cy in ((0, 0), (1, 0), (0, 1), (1, 1)):
         corners += [2.0 * (xs + cx) / w - 1.0, 2.0 * (ys + cy) / h - 1.0]
     return np.stack(corners, axis=1)
+
+
+def _rectangle(terrain: Terrain) -> np.ndarray:
+    h, w = terrain.levels.shape
+    ys, xs = np.divmod(np.arange(h * w), w)
+    return np.stack([2.0 * xs / w - 1.0, 2.0 * ys / h - 1.0, 2.0 * (xs + 1) / w - 1.0, 2.0 * (ys + 1) / h - 1.0],
+                    axis=1)
+
+
+def _relative(terrain: Terrain) -> np.ndarray:
+    h, w = terrain.levels.shape
+    ys, xs = np.divmod(np.arange(h * w), w)
+    gx, gy = terrain.goal
+    return np.stack([(xs - gx) / w, (ys - gy) / h], axis=1)
 
 
 def _onehot(terrain: Terrain) -> np.ndarray:
@@ -56,6 +75,10 @@ def observation_table(terrain: Terrain, kind: str = "vertices", patch_radius: in
     """The ``(H * W, D)`` float32 table of observations for every cell."""
     if kind == "vertices":
         table = _vertices(terrain)
+    elif kind == "rectangle":
+        table = _rectangle(terrain)
+    elif kind == "relative":
+        table = _relative(terrain)
     elif kind == "onehot":
         table = _onehot(terrain)
     elif kind == "index":
