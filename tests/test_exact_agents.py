@@ -1,0 +1,351 @@
+"""Exact values for the pieces that decide every learning result, computed by hand (issue 15).
+
+Each test pins one piece to numbers worked out in its comments, so a changed sign, mask, index,
+schedule or exponent fails here rather than only slowing learning down somewhere else:
+HardUpdate's copy schedule, the TD targets (DQN and Double DQN) of a hand-built episode with a
+terminated and a truncated row, its accumulated Qtarget, prioritized replay's priorities and
+importance weights on TorchRL's buffer, β annealing, the converged-episode indicator and the
+stopping rule, agent=fast's learning reward and its duplicate weights on a non-square map.
+(The loop's own learning step is tested by the training-core tests.)
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import torch
+from helpers import compose_cfg
+from tensordict import TensorDict
+from torchrl.data import Categorical
+
+from hopper_rl.agents import TargetValues, anneal_beta, make_actor, make_loss, make_replay
+from hopper_rl.agents.networks import QTable
+from hopper_rl.env.hopper_env import HopperEnv
+from hopper_rl.env.rules import Rewards
+from hopper_rl.terrain import Terrain
+from hopper_rl.train.loop import learning_reward_postproc, weight_duplicates
+from hopper_rl.train.metrics import Convergence, EpisodeTracker
+
+SPEC = Categorical(4, shape=(), dtype=torch.int64)
+
+
+def _agent(name: str, **changes):
+    agent = compose_cfg(f"agent={name}").agent
+    for k, v in changes.items():
+        agent[k] = v
+    return agent
+
+
+def _pairs(loss) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    online = loss.value_network_params.flatten_keys()
+    target = loss.target_value_network_params.flatten_keys()
+    assert sorted(online.keys()) == sorted(target.keys())
+    return [(online[k], target[k]) for k in sorted(online.keys())]
+
+
+# ---------------------------------------------------------------------------------------------
+# HardUpdate: the target equals the online net exactly at calls K, 2K, ... and not in between
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("interval", [1, 3, 4])
+def test_hard_update_copies_exactly_at_multiples_of_k(interval):
+    a = _agent("dqn", target_update_interval=interval)
+    torch.manual_seed(0)
+    net = make_actor(torch.nn.Linear(3, 4), SPEC)
+    loss, updater = make_loss(a, net)
+    copied: list[torch.Tensor] | None = None
+    for call in range(1, 3 * interval + 3):
+        with torch.no_grad():  # the online net moves before every learning step
+            for p in net.parameters():
+                p.add_(0.125)
+        before = [t.clone() for _, t in _pairs(loss)]
+        updater.step()
+        pairs = _pairs(loss)
+        if call % interval == 0:
+            assert all(torch.equal(o, t) for o, t in pairs), f"call {call}: no copy"
+            copied = [t.clone() for _, t in pairs]
+        else:
+            # in between: the online net has moved on, the target is the last copy, unchanged
+            assert all(not torch.equal(o, t) for o, t in pairs), f"call {call}: copied off schedule"
+            assert all(torch.equal(b, t) for b, (_, t) in zip(before, pairs, strict=True)), call
+            if copied is not None:
+                assert all(torch.equal(c, t) for c, (_, t) in zip(copied, pairs, strict=True)), call
+
+
+# ---------------------------------------------------------------------------------------------
+# TD targets of a hand-built episode with a terminated and a truncated row
+# ---------------------------------------------------------------------------------------------
+# A Q table over 4 states (the observation is the state index); γ = 0.5.
+Q_ONLINE = [[1, 2, 3, 4], [4, 0, 0, 0], [0, 5, 0, 1], [2, 2, 9, 0]]
+Q_TARGET = [[0, 1, 0, 7], [3, 8, 0, 0], [6, 0, 2, 0], [1, 0, 0, 4]]
+GAMMA = 0.5
+# (s, a, r, s', terminated, truncated): an episode 0 -> 1 -> 2 -> 3 cut by the step cap (truncated:
+# it must bootstrap), then a one-step episode 3 -> 0 that terminates (no bootstrap).
+ROWS = [(0, 3, -1.0, 1, False, False), (1, 0, -2.0, 2, False, False), (2, 1, -3.0, 3, False, True),
+        (3, 2, -4.0, 0, True, False)]
+# DQN:    y = r + γ (1 - term) max_a Q_target(s', a)
+#   row 1: -1 + 0.5 * max(3, 8, 0, 0) = 3;  row 2: -2 + 0.5 * 6 = 1;  row 3: -3 + 0.5 * 4 = -1 (truncated)
+#   row 4: -4 (terminated; bootstrapping would give -4 + 0.5 * 7 = -0.5)
+# Double: a* = argmax_a Q_online(s', a), y = r + γ (1 - term) Q_target(s', a*)
+#   row 1: a* = 0 -> -1 + 0.5 * 3 = 0.5;  row 2: a* = 1 -> -2 + 0;  row 3: a* = 2 -> -3 + 0;  row 4: -4
+Y = {False: [3.0, 1.0, -1.0, -4.0], True: [0.5, -2.0, -3.0, -4.0]}
+Q_SA = [4.0, 4.0, 5.0, 9.0]  # Q_online(s, a) of the four rows
+
+
+def _table_loss(double: bool):
+    qnet = QTable(4)
+    with torch.no_grad():
+        qnet.q.copy_(torch.tensor(Q_ONLINE, dtype=torch.float32))
+    a = _agent("dqn", double=double, gamma=GAMMA, target_update_interval=1000)
+    loss, updater = make_loss(a, make_actor(qnet, SPEC))
+    ((_, target),) = _pairs(loss)
+    with torch.no_grad():
+        target.copy_(torch.tensor(Q_TARGET, dtype=torch.float32))
+    return qnet, loss, updater
+
+
+def _transitions() -> TensorDict:
+    s, a, r, s2, term, trunc = (list(c) for c in zip(*ROWS, strict=True))
+    flag = lambda v: torch.tensor(v).unsqueeze(-1)  # noqa: E731
+    return TensorDict({
+        "observation": torch.tensor(s, dtype=torch.float32).unsqueeze(-1), "action": torch.tensor(a),
+        "next": {"observation": torch.tensor(s2, dtype=torch.float32).unsqueeze(-1),
+                 "reward": torch.tensor(r).unsqueeze(-1), "terminated": flag(term), "truncated": flag(trunc),
+                 "done": flag([x or y for x, y in zip(term, trunc, strict=True)])},
+    }, batch_size=[len(ROWS)])
+
+
+@pytest.mark.parametrize("double", [False, True], ids=["dqn", "double"])
+def test_td_targets_of_a_hand_built_episode(double):
+    qnet, loss, _ = _table_loss(double)
+    tv = TargetValues(loss, qnet, GAMMA)
+    b = _transitions()
+    y = tv(b["next", "reward"].squeeze(-1), b["next", "observation"], b["next", "terminated"].squeeze(-1))
+    assert y.tolist() == Y[double]
+    # DQNLoss (TorchRL's TD(0) estimator, the one that trains the agent) agrees row by row:
+    # its td_error is (Q(s, a) - y)^2, so it masks terminated rows and bootstraps truncated ones too.
+    loss(b)
+    expected = [(q - t) ** 2 for q, t in zip(Q_SA, Y[double], strict=True)]
+    assert b["td_error"].reshape(-1).tolist() == pytest.approx(expected, abs=1e-5)
+
+
+def test_accumulated_qtarget_of_hand_built_episodes():
+    # Two rovers, three steps. Rover 0 runs the truncated episode (rows 1-3); rover 1 runs the
+    # terminated one (row 4) and then starts rows 1-2 of a new episode that is still running.
+    qnet, loss, _ = _table_loss(double=False)
+    tv = TargetValues(loss, qnet, GAMMA)
+    b = _transitions()
+    order = torch.tensor([[0, 1, 2], [3, 0, 1]])
+    reward = b["next", "reward"].squeeze(-1)[order]
+    y = tv(reward, b["next", "observation"][order], b["next", "terminated"].squeeze(-1)[order])
+    assert y.tolist() == [[3.0, 1.0, -1.0], [-4.0, 3.0, 1.0]]
+    done = torch.tensor([[False, False, True], [True, False, False]])
+    success = torch.tensor([[False, False, False], [True, False, False]])
+    tracker = EpisodeTracker(2, start_cell=(0, 0))
+    rows = tracker.update(reward, done, success, y, [[1, 0], [2, 0], [3, 0]], [2, 4, 6], 1.5, 0.25,
+                          loss_sum=6.0, loss_count=3)
+    assert [(r["episode"], r["frames"], r["steps"], r["return"], r["success"], r["qtarget"], r["loss"])
+            for r in rows] == [(1, 2, 1, -4.0, 1, -4.0, 2.0), (2, 6, 3, -6.0, 0, 3.0, 2.0)]
+    assert rows[1]["_trajectory"] == [(0, 0), (1, 0), (2, 0), (3, 0)] and "_trajectory" not in rows[0]
+    # rover 1's new episode so far: two steps, return -3, Qtarget 3 + 1; rover 0 starts afresh
+    state = tracker.state_dict()
+    assert state["steps"].tolist() == [0, 2] and state["ret"].tolist() == [0.0, -3.0]
+    assert state["qtarget"].tolist() == [0.0, 4.0]
+    # next batch: rover 1 ends (truncated) after one more step, its loss averaged over the
+    # learning steps since its episode began (mark 6.0 / 3 at the first call)
+    more = tracker.update(torch.tensor([[0.0], [-1.0]]), torch.tensor([[False], [True]]),
+                          torch.tensor([[False], [False]]), torch.tensor([[0.0], [0.5]]), [[4, 0]], [8], 2.0,
+                          0.2, loss_sum=10.0, loss_count=5)
+    assert [(r["episode"], r["steps"], r["return"], r["qtarget"], r["loss"]) for r in more] == [
+        (3, 3, -4.0, 4.5, 2.0)]  # (10 - 6) / (5 - 3)
+
+
+def test_target_values_follow_the_loss_target_after_sync():
+    qnet, loss, _ = _table_loss(double=False)
+    tv = TargetValues(loss, qnet, GAMMA)
+    ((_, target),) = _pairs(loss)
+    with torch.no_grad():
+        target.fill_(2.0)
+    obs = torch.tensor([[1.0]])
+    assert tv(torch.tensor([0.0]), obs, torch.tensor([False])).tolist() == [4.0]  # stale copy: 0.5 * 8
+    tv.sync()
+    assert tv(torch.tensor([0.0]), obs, torch.tensor([False])).tolist() == [1.0]  # 0.5 * 2
+
+
+# ---------------------------------------------------------------------------------------------
+# Prioritized replay on TorchRL's sum tree: priorities (|Q(s,a) - y| + eps)^alpha, weights, β
+# ---------------------------------------------------------------------------------------------
+def _weights_by_index(rb, n: int = 256) -> dict[int, float]:
+    """The importance weight of each index in a sample (one value per index)."""
+    batch = rb.sample(n)
+    out: dict[int, float] = {}
+    for i, w in zip(batch["index"].tolist(), batch["priority_weight"].tolist(), strict=True):
+        out.setdefault(i, w)
+        assert out[i] == pytest.approx(w, rel=1e-6)
+    return out
+
+
+def test_priorities_after_a_learning_step_are_abs_td_error_plus_eps_to_alpha():
+    cfg = compose_cfg("replay=prioritized").replay
+    alpha, eps = float(cfg.alpha), float(cfg.eps)
+    qnet, loss, _ = _table_loss(double=False)
+    rb = make_replay(cfg, batch_size=4, seed=0)
+    b = _transitions()
+    rb.extend(b)
+    # one learning step's bookkeeping: DQNLoss writes (Q(s,a) - y)^2; the priority is |TD error|
+    sample = b.clone()
+    sample.set("index", torch.arange(4))
+    loss(sample)
+    sample.set("td_error", sample.get("td_error").sqrt())
+    rb.update_tensordict_priority(sample)
+    # |Q(s,a) - y| = 1, 3, 6, 13 (Q_SA - Y[dqn]); with β = 1 TorchRL's weight is p_min / p_i
+    prio = [(d + eps) ** alpha for d in (1.0, 3.0, 6.0, 13.0)]
+    rb.sampler.beta = 1.0
+    weights = _weights_by_index(rb)
+    assert set(weights) == {0, 1, 2, 3}
+    for i, w in weights.items():
+        assert w == pytest.approx(min(prio) / prio[i], rel=1e-5), i
+    # sampling follows the priorities: index 3 (priority 13^0.6 of 1 + 3^0.6 + 6^0.6 + 13^0.6) most
+    counts = np.bincount(rb.sample(4000)["index"].numpy(), minlength=4)
+    assert counts.argmax() == 3 and counts.argmin() == 0
+
+
+@pytest.mark.parametrize("frames,horizon,expected", [
+    (0, None, 0.4), (500, None, 0.7), (1000, None, 1.0), (3000, None, 1.0),
+    (100, 200, 0.7), (50, 200, 0.55), (400, 200, 1.0),
+])
+def test_beta_annealing_start_middle_end(frames, horizon, expected):
+    cfg = compose_cfg("replay=prioritized", f"replay.beta_anneal_frames={'null' if horizon is None else horizon}")
+    assert (cfg.replay.beta, cfg.replay.beta_end) == (0.4, 1.0)
+    rb = make_replay(cfg.replay, batch_size=8, seed=0)
+    rb.extend(TensorDict({"observation": torch.zeros(4, 1)}, batch_size=[4]))
+    rb.update_priority(torch.arange(4), torch.tensor([1.0, 2.0, 4.0, 8.0]))
+    assert anneal_beta(rb, cfg.replay, frames, total_frames=1000) == pytest.approx(expected)
+    assert rb.sampler.beta == pytest.approx(expected)
+    # the importance weights use it: (p_i / p_min)^-β with p = (priority + eps)^alpha
+    alpha, eps = float(cfg.replay.alpha), float(cfg.replay.eps)
+    p = [(v + eps) ** alpha for v in (1.0, 2.0, 4.0, 8.0)]
+    for i, w in _weights_by_index(rb).items():
+        assert w == pytest.approx((p[i] / p[0]) ** -expected, rel=1e-5), i
+
+
+# ---------------------------------------------------------------------------------------------
+# Converged episode and the stopping rule, on synthetic evaluation sequences
+# ---------------------------------------------------------------------------------------------
+P1, P2 = [(0, 0), (1, 0)], [(0, 0), (0, 1), (1, 1)]
+INF = math.inf
+
+
+def _evals(*rows: tuple) -> Convergence:
+    c = Convergence()
+    for episode, path, reached, change in rows:
+        c.add({"episode": episode, "path": path, "reached": reached, "value_change": change})
+    return c
+
+
+# (evaluations as (episode, path, reached, value change), stable_for, converged_episode,
+#  settled_for(0.001))
+CONVERGENCE_TABLE = {
+    "no evaluation": ((), 0, None, 0),
+    "one, reaching": (((5, P1, True, INF),), 1, 5, 0),
+    "one, not reaching": (((5, P1, False, INF),), 0, None, 0),
+    "changed, then stable twice": (((5, P1, True, INF), (9, P2, True, 0.0), (12, P2, True, 0.0)), 2, 9, 2),
+    "stable path, last not reaching": (((5, P1, True, INF), (9, P2, False, 0.0)), 0, None, 0),
+    "back to an earlier path": (((5, P1, True, INF), (9, P2, True, 0.0), (12, P1, True, 0.0)), 1, 12, 1),
+    "same path from the start": (((3, P1, True, INF), (6, P1, True, 0.5), (9, P1, True, 0.0)), 3, 3, 1),
+    "values still moving": (((3, P1, True, INF), (6, P1, True, 0.0), (9, P1, True, 0.002)), 3, 3, 0),
+    "on the tolerance counts": (((3, P2, True, 0.0), (6, P1, True, 0.001), (9, P1, True, 0.0)), 2, 6, 2),
+    "settled run of four": (((1, P2, True, 0.0), (2, P1, True, 0.3), (3, P1, True, 0.0), (4, P1, True, 0.0),
+                             (5, P1, True, 0.0005), (6, P1, True, 0.0)), 5, 2, 4),
+}
+
+
+@pytest.mark.parametrize("case", list(CONVERGENCE_TABLE))
+def test_converged_episode_and_stopping_rule(case):
+    rows, stable, converged, settled = CONVERGENCE_TABLE[case]
+    c = _evals(*rows)
+    assert c.stable_for() == stable
+    assert c.converged_episode() == converged
+    assert c.settled_for(0.001) == settled
+    assert c.settled_for(None) == stable  # without a value tolerance the path alone decides
+
+
+# ---------------------------------------------------------------------------------------------
+# agent=fast's learning reward and duplicate weights on non-square maps (an x/y swap must fail)
+# ---------------------------------------------------------------------------------------------
+# levels[y][x], H = 2 rows, W = 3 columns; goal (2, 1)
+LEVELS = np.array([[0, 0, 1],
+                   [-1, 3, 0]])
+W = -0.02  # 20 * 0 - 0.02: a walk or a blocked move
+R = -1.02  # 20 * -0.05 - 0.02: a roll
+H = -2.02  # 20 * -0.1 - 0.02: a hop
+X = -1000.0  # hazard
+# per cell (x, y) and action (up, down, left, right); entering the goal adds the goal reward 0
+LEARNING = {
+    (0, 0): [W, R, W, W],  # up off, down to (0,1) -1, left off, right walk
+    (1, 0): [W, X, W, H],  # down to level 3, right to level 1
+    (2, 0): [W, R, R, W],  # down rolls into the goal: -1.02 + 0 (the env's goal would give +8.98)
+    (0, 1): [H, W, W, X],
+    (1, 1): [X, W, X, X],  # level 3 among 0, -1, 0
+    (2, 1): [H, W, X, W],
+}
+
+
+def _small_env() -> HopperEnv:
+    return HopperEnv(Terrain(LEVELS, (0, 0), (2, 1)), rewards=Rewards())
+
+
+def test_fast_learning_reward_on_a_non_square_map():
+    agent = compose_cfg("agent=fast").agent
+    spec = agent.learning_reward
+    assert (spec.move_scale, spec.step_cost, spec.goal, spec.hazard) == (20.0, 0.02, 0.0, -1000.0)
+    postproc, key = learning_reward_postproc(_small_env(), agent)
+    assert key == "learning_reward"
+    cells = [c for c in LEARNING for _ in range(4)]
+    batch = TensorDict({"cell": torch.tensor(cells), "action": torch.tensor([0, 1, 2, 3] * len(LEARNING)),
+                        "next": {"reward": torch.full((len(cells), 1), 7.0)}}, batch_size=[len(cells)])
+    out = postproc(batch)
+    expected = torch.tensor([v for c in LEARNING for v in LEARNING[c]]).unsqueeze(-1)
+    torch.testing.assert_close(out["next", "learning_reward"], expected)
+    assert (out["next", "reward"] == 7.0).all()  # the environment's reward is left for the metrics
+
+
+def test_paper_agents_learn_from_the_environment_reward():
+    assert learning_reward_postproc(_small_env(), compose_cfg("agent=double_dueling").agent) == (None, "reward")
+
+
+def test_duplicate_weights_on_a_non_square_map():
+    # On a 2-wide, 3-high map (1, 0) and (0, 2) are states 1 and 4; an x/y swap (x * W + y) would
+    # make both state 2 and count them as copies of one entry. (On a map wider than high a swap
+    # stays one-to-one, and the weights could not tell.)
+    cells = [(1, 0), (0, 2), (1, 0), (1, 2), (1, 2), (1, 2), (1, 2), (0, 0)]
+    actions = [0, 0, 0, 3, 3, 3, 1, 0]
+    sample = TensorDict({"cell": torch.tensor(cells), "action": torch.tensor(actions)}, batch_size=[8])
+    weight_duplicates(sample, width=2)
+    assert sample["priority_weight"].tolist() == pytest.approx([0.5, 1.0, 0.5, 1 / 3, 1 / 3, 1 / 3, 1.0, 1.0])
+    # prioritized replay's importance weights are multiplied, not replaced
+    prioritized = TensorDict({"cell": torch.tensor(cells), "action": torch.tensor(actions),
+                              "priority_weight": torch.tensor([2.0, 4.0, 2.0, 3.0, 3.0, 3.0, 0.5, 1.0])},
+                             batch_size=[8])
+    weight_duplicates(prioritized, width=2)
+    assert prioritized["priority_weight"].tolist() == pytest.approx([1.0, 4.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0])
+
+
+def test_fast_agent_weights_reach_the_loss():
+    # A summed L2 loss on a Q table with weights 1/k: k copies of one (cell, action) move it as
+    # far as one copy would. Q = 0 everywhere, target net 0, reward r: loss = sum_i w_i r_i^2.
+    qnet = QTable(6)
+    a = copy.deepcopy(compose_cfg("agent=fast").agent)
+    loss, _ = make_loss(a, make_actor(qnet, SPEC))
+    n = 3
+    sample = TensorDict({
+        "observation": torch.zeros(n, 1), "cell": torch.zeros(n, 2, dtype=torch.int64),
+        "action": torch.zeros(n, dtype=torch.int64),
+        "next": {"observation": torch.ones(n, 1), "reward": torch.full((n, 1), -2.0),
+                 "terminated": torch.ones(n, 1, dtype=torch.bool), "done": torch.ones(n, 1, dtype=torch.bool),
+                 "truncated": torch.zeros(n, 1, dtype=torch.bool)},
+    }, batch_size=[n])
+    weight_duplicates(sample, width=3)
+    assert float(loss(sample)["loss"]) == pytest.approx(4.0)  # 3 * (1/3) * (0 - (-2))^2
