@@ -7,7 +7,9 @@ Same config tree as ``hopper_rl.run``, so every terrain/env/agent override appli
 
 Prints ``{"reachable", "min_energy": {"energy", "steps", "moves", "path"},
 "discounted": {"value", "reaches_goal", "path"}}`` with paths from start to goal inclusive. An
-unreachable goal is an error (exit 2), as is any malformed input.
+unreachable goal is an error (exit 2), as is any malformed input. With ``terrain=body`` it also
+prints ``"map"``: the body, site, window, §2.1's d_n/d_f/sea level, the level histogram and the
+hazard share (see ``hopper_rl.terrain.body.Site.summary``).
 """
 
 from __future__ import annotations
@@ -31,7 +33,12 @@ def plan(cfg: DictConfig) -> dict:
             f"goal {list(terrain.goal)} is unreachable from start {list(terrain.start)} "
             "by walking, rolling and hopping"
         )
-    return result.to_json()
+    out = result.to_json()
+    site = getattr(terrain, "site", None)
+    if site is not None:  # terrain=body: where the map lies, its levels and hazards
+        out["map"] = site.summary(terrain.levels, terrain.cost_scale) | {
+            "start": list(terrain.start), "goal": list(terrain.goal)}
+    return out
 
 
 @hydra.main(config_path="../conf", config_name="plan", version_base="1.3")

@@ -101,8 +101,13 @@ def move(
     goal: tuple[int, int],
     rewards: Rewards = Rewards(),
     off_map: str = "blocked",
+    cost_scale: np.ndarray | None = None,
 ) -> Step:
-    """One rover's transition from ``cell`` under ``action``."""
+    """One rover's transition from ``cell`` under ``action``.
+
+    ``cost_scale`` (optional, per cell, see :func:`move_cost_scale`) scales the move's own
+    walk/roll/hop reward; hazard and goal rewards are never scaled.
+    """
     h, w = levels.shape
     x, y = cell
     dx, dy = ACTION_DELTAS[action]
@@ -110,13 +115,25 @@ def move(
     if not (0 <= nx < w and 0 <= ny < h):
         if off_map == "hazard":
             return Step(cell, MoveKind.HAZARD, rewards.hazard, True, False)
-        return Step(cell, MoveKind.BLOCKED, rewards.walk, False, False)
+        return Step(cell, MoveKind.BLOCKED, _scaled(rewards.walk, cost_scale, cell, cell), False, False)
     kind = classify(int(levels[ny, nx]) - int(levels[y, x]))
     if kind == MoveKind.HAZARD:
         return Step((nx, ny), kind, rewards.hazard, True, False)
+    own = _scaled(rewards.of(kind), cost_scale, cell, (nx, ny))
     if (nx, ny) == tuple(goal):
-        return Step((nx, ny), kind, rewards.of(kind) + rewards.goal, True, True)
-    return Step((nx, ny), kind, rewards.of(kind), False, False)
+        return Step((nx, ny), kind, own + rewards.goal, True, True)
+    return Step((nx, ny), kind, own, False, False)
+
+
+def move_cost_scale(cost_scale: np.ndarray, cell: tuple[int, int], to: tuple[int, int]) -> float:
+    """The factor on a move's cost from ``cell`` to ``to`` (the same cell for a blocked move):
+    the mean of the two cells' factors, e.g. the local surface gravity along the move."""
+    return 0.5 * (float(cost_scale[cell[1], cell[0]]) + float(cost_scale[to[1], to[0]]))
+
+
+def _scaled(reward: float, cost_scale: np.ndarray | None, cell: tuple[int, int], to: tuple[int, int]) -> float:
+    # None keeps the paper's constant costs bit for bit (no multiplication at all).
+    return reward if cost_scale is None else reward * move_cost_scale(cost_scale, cell, to)
 
 
 @dataclass(frozen=True)
@@ -135,8 +152,9 @@ def transition_table(
     goal: tuple[int, int],
     rewards: Rewards = Rewards(),
     off_map: str = "blocked",
+    cost_scale: np.ndarray | None = None,
 ) -> TransitionTable:
-    """Vectorised :func:`move` for every cell and action."""
+    """Vectorised :func:`move` for every cell and action (``cost_scale`` as there)."""
     check_off_map(off_map)
     levels = np.asarray(levels, dtype=np.int64)
     h, w = levels.shape
@@ -154,6 +172,9 @@ def transition_table(
         [MoveKind.BLOCKED, MoveKind.HAZARD, MoveKind.WALK, MoveKind.ROLL, MoveKind.HOP],
     ).astype(np.int64)
     move_reward = np.array([rewards.of(k) for k in MoveKind])[kind]
+    if cost_scale is not None:
+        cs = np.asarray(cost_scale, dtype=np.float64).reshape(-1)
+        move_reward = np.where(kind == MoveKind.HAZARD, move_reward, move_reward * (0.5 * (cs[here] + cs[there])))
     goal_index = goal[1] * w + goal[0]
     hazard = kind == MoveKind.HAZARD
     if off_map == "hazard":

@@ -54,5 +54,6 @@ def path_energy(model: Model, path: list[tuple[int, int]]) -> float | None:
         a = move_between(model, s, n)
         if a is None:
             return None
-        energy -= model.rewards.of(MoveKind(model.kind[s, a]))
+        own = model.rewards.of(MoveKind(model.kind[s, a]))
+        energy -= own if model.cost_scale is None else own * model.cost_scale[s, a]
     return round(energy, 9)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hopper_rl.env.rules import NUM_ACTIONS, MoveKind, Rewards, check_off_map, move
+from hopper_rl.env.rules import NUM_ACTIONS, MoveKind, Rewards, check_off_map, move, move_cost_scale
 from hopper_rl.terrain import Terrain
 
 
@@ -22,6 +22,8 @@ class Model:
     terminal: np.ndarray  # (S, 4)
     reached_goal: np.ndarray  # (S, 4)
     kind: np.ndarray  # (S, 4)
+    # (S, 4) factor on each move's own cost when the terrain has a cost_scale (gravity); else None
+    cost_scale: np.ndarray | None = None
 
 
 def build_model(terrain: Terrain, rewards: Rewards = Rewards(), off_map: str = "blocked") -> Model:
@@ -37,13 +39,17 @@ def build_model(terrain: Terrain, rewards: Rewards = Rewards(), off_map: str = "
     for s in range(n):
         cell = terrain.cell(s)
         for a in range(NUM_ACTIONS):
-            step = move(terrain.levels, cell, a, terrain.goal, rewards, off_map)
+            step = move(terrain.levels, cell, a, terrain.goal, rewards, off_map, terrain.cost_scale)
             arrays["next_state"][s, a] = terrain.index(step.cell)
             arrays["reward"][s, a] = step.reward
             arrays["terminal"][s, a] = step.terminal
             arrays["reached_goal"][s, a] = step.reached_goal
             arrays["kind"][s, a] = int(step.kind)
-    return Model(terrain, rewards, off_map, **arrays)
+    scale = None
+    if terrain.cost_scale is not None:
+        scale = np.array([[move_cost_scale(terrain.cost_scale, terrain.cell(s), terrain.cell(int(nxt)))
+                           for nxt in arrays["next_state"][s]] for s in range(n)])
+    return Model(terrain, rewards, off_map, **arrays, cost_scale=scale)
 
 
 def feasible(model: Model, s: int, a: int) -> bool:

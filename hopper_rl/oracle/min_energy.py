@@ -22,6 +22,8 @@ class MinEnergyPath:
 
 def _cost(model: Model, s: int, a: int) -> float:
     kind = MoveKind(model.kind[s, a])
+    if model.cost_scale is not None:  # the same product as rules.move's scaled reward
+        return -(model.rewards.of(kind) * model.cost_scale[s, a])
     return -model.rewards.of(kind)
 
 

@@ -124,8 +124,9 @@ def perturb(terrain: Terrain, percent: float, seed: int = 0) -> Terrain:
         raise HopperError(f"perturbation percent must be in [0, 100], got {percent}")
     n_cells = terrain.height * terrain.width
     count = int(round(percent / 100.0 * n_cells))
-    candidates = np.array(
-        [i for i in range(n_cells) if i not in (terrain.index(terrain.start), terrain.index(terrain.goal))]
+    candidates = np.array(  # int64 even when empty (a 2-cell map): it indexes the levels
+        [i for i in range(n_cells) if i not in (terrain.index(terrain.start), terrain.index(terrain.goal))],
+        dtype=np.int64,
     )
     if count > len(candidates):
         raise HopperError(f"cannot perturb {count} cells of a map with {len(candidates)} free cells")
@@ -143,4 +144,6 @@ def perturb(terrain: Terrain, percent: float, seed: int = 0) -> Terrain:
         name=f"{terrain.name}+{percent:g}%",
         altitude=terrain.altitude,
         perturbed=cells,
+        cost_scale=terrain.cost_scale,
+        site=terrain.site,
     )

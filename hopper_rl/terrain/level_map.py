@@ -29,6 +29,12 @@ class Terrain:
     name: str = "terrain"
     altitude: np.ndarray | None = None
     perturbed: tuple[Cell, ...] = field(default_factory=tuple)
+    # Optional energy model (terrain=body terrain.gravity=true): a positive factor per cell, the
+    # local surface gravity relative to the body's mean; a move's walk/roll/hop cost is scaled by
+    # the mean of its two cells' factors (``hopper_rl.env.rules.move_cost_scale``). None: the
+    # paper's constant costs, bit for bit.
+    cost_scale: np.ndarray | None = None
+    site: object | None = None  # where the map lies on a real body (hopper_rl.terrain.body.Site)
 
     def __post_init__(self) -> None:
         levels = np.asarray(self.levels)
@@ -42,6 +48,11 @@ class Terrain:
         if self.start == self.goal:
             raise HopperError(f"start and goal are the same cell {list(self.start)}")
         object.__setattr__(self, "perturbed", tuple(tuple(map(int, c)) for c in self.perturbed))
+        if self.cost_scale is not None:
+            scale = np.asarray(self.cost_scale, dtype=np.float64)
+            if scale.shape != levels.shape or not np.all(np.isfinite(scale)) or not np.all(scale > 0):
+                raise HopperError("cost_scale must be a positive finite grid of the level map's shape")
+            object.__setattr__(self, "cost_scale", scale)
 
     def _cell(self, cell: object, what: str) -> Cell:
         try:
