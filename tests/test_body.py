@@ -323,3 +323,21 @@ def test_real_site_plan_and_sites_command():
     assert m["hazard_share"] == row["hazard_share"]
     assert m["d_n_m"] < m["sea_level_m"] < m["d_f_m"]
     assert math.isclose(m["sea_level_m"], 0.5 * (m["d_n_m"] + m["d_f_m"]), abs_tol=1e-3)
+
+
+def test_environment_steps_with_the_oracles_gravity_scaled_rewards():
+    import torch
+    from tensordict import TensorDict
+
+    from hopper_rl.env import HopperEnv
+
+    rng = np.random.default_rng(3)
+    levels = rng.integers(0, 2, size=(5, 5))
+    t = Terrain(levels, (0, 0), (4, 4), cost_scale=rng.uniform(0.4, 1.6, size=(5, 5)))
+    env = HopperEnv(t, num_envs=1)
+    model = build_model(t)
+    assert np.array_equal(env.table.reward, model.reward)
+    # one real step: right from the start
+    env.reset()
+    out = env.step(TensorDict({"action": torch.tensor([3])}, batch_size=[1]))
+    assert out["next", "reward"].item() == pytest.approx(model.reward[0, 3], rel=1e-6)  # float32 in the env

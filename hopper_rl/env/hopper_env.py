@@ -72,8 +72,8 @@ class HopperEnv(EnvBase):
         self.start_mode = start_mode
         self.observation_kind = observation
         self.table: TransitionTable = transition_table(
-            terrain.levels, terrain.goal, self.rewards, off_map
-        )
+            terrain.levels, terrain.goal, self.rewards, off_map, cost_scale=terrain.cost_scale
+        )  # cost_scale: terrain=body's optional gravity-scaled costs (None: the paper's)
         dev = self.device
         self._next = torch.as_tensor(self.table.next_state, device=dev)
         self._reward = torch.as_tensor(self.table.reward, dtype=torch.float32, device=dev)
