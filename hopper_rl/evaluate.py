@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from hopper_rl.agents import make_qnet
+from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.env import make_env, make_rewards
 from hopper_rl.errors import HopperError, exit_on_error
 from hopper_rl.oracle import solve
@@ -29,7 +30,9 @@ def _network(ckpt: dict, terrain_size: int, obs_dim: int) -> tuple[DictConfig, t
     """The checkpoint's config and Q network; any mismatch between them is a one-line error."""
     try:
         trained = OmegaConf.create(ckpt["config"])
-        qnet = make_qnet(trained.agent, ckpt["obs_dim"], terrain_size)
+        # agent.layers_per_levels sized the network by the *training* map's height levels
+        levels = count_height_levels(terrain_from_state(ckpt["terrain"]).levels)
+        qnet = make_qnet(trained.agent, ckpt["obs_dim"], terrain_size, height_levels=levels)
     except HopperError:
         raise
     except (OmegaConfBaseException, KeyError, TypeError, ValueError, AttributeError) as exc:

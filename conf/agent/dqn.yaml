@@ -2,8 +2,10 @@
 name: dqn
 double: false             # Double DQN target (Eq. 13)
 dueling: false            # dueling head Q = V + A - mean(A) (Eq. 14-15)
+dueling_form: mean        # mean: TorchRL's Q = V + A - mean(A) | paper: Eq. 14 as printed, Q = V + A
 gamma: 0.9
 hidden: [15, 15]          # fully connected layers of 15 ReLU units
+layers_per_levels: null   # k: max(1, ceil(height levels / k)) layers of hidden[0] units instead (§3); null: hidden
 activation: relu
 bias: true                # bias in the output layer
 table: false              # a Q table instead of a network (needs env.observation=index)

@@ -1,7 +1,21 @@
-"""Q networks (§3.2, Fig. 5-7): fully connected ReLU layers, plain or with a dueling head."""
+"""Q networks (§3.2, Fig. 5-7): fully connected ReLU layers, plain or with a dueling head.
+
+Two readings the paper leaves open are options (defaults: today's networks):
+
+- ``agent.dueling_form``: ``mean`` (default) is TorchRL's ``DuelingMlpDQNet``,
+  ``Q = V + A - mean_a(A)``; ``paper`` is Eqs. 14-15 as printed, ``Q = V + A``
+  (:class:`PaperDuelingMlpDQNet`: the same streams, parameters and initialisation, only the
+  combination differs; V and A are then not identifiable, which the centring exists to fix).
+- ``agent.layers_per_levels``: ``null`` (default) keeps ``agent.hidden``. An integer ``k`` applies
+  §3's "the number of layers grows with the number of height levels" as the rule
+  ``max(1, ceil(levels / k))`` hidden layers of ``agent.hidden[0]`` units (15 for the paper), where
+  ``levels`` is the number of height levels the map spans, ``max - min + 1``
+  (:func:`count_height_levels`).
+"""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import torch
@@ -14,6 +28,39 @@ from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+DUELING_FORMS = ("mean", "paper")
+
+
+class PaperDuelingMlpDQNet(DuelingMlpDQNet):
+    """The dueling head of Eqs. 14-15 as printed, ``Q = V + A``, on TorchRL's
+    ``DuelingMlpDQNet`` (whose own forward subtracts ``mean(A)``)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.features(x)
+        return self.value(x) + self.advantage(x)
+
+
+def count_height_levels(levels: Any) -> int:
+    """The number of height levels a level map spans, ``max - min + 1``."""
+    flat = torch.as_tensor(levels)
+    return int(flat.max() - flat.min()) + 1
+
+
+def hidden_sizes(agent: Any, height_levels: int | None = None) -> list[int]:
+    """The hidden layer sizes: ``agent.hidden``, or with ``agent.layers_per_levels = k`` the rule
+    ``[agent.hidden[0]] * max(1, ceil(height_levels / k))``."""
+    hidden = [int(h) for h in agent.hidden]
+    k = agent.get("layers_per_levels", None)
+    if k is None:
+        return hidden
+    if isinstance(k, bool) or int(k) != k or int(k) < 1:
+        raise HopperError(f"agent.layers_per_levels must be a positive integer or null, got {k!r}")
+    if not hidden or hidden[0] < 1:
+        raise HopperError(f"agent.layers_per_levels needs agent.hidden[0] as the layer width, got {hidden}")
+    if height_levels is None or height_levels < 1:
+        raise HopperError("agent.layers_per_levels needs the map's number of height levels "
+                          "(make_qnet(..., height_levels=count_height_levels(terrain.levels)))")
+    return [hidden[0]] * max(1, math.ceil(height_levels / int(k)))
 
 
 class QTable(nn.Module):
@@ -32,22 +79,27 @@ class QTable(nn.Module):
         return self.q[obs.squeeze(-1).long()]
 
 
-def make_qnet(agent: Any, obs_dim: int, num_states: int | None = None) -> nn.Module:
+def make_qnet(agent: Any, obs_dim: int, num_states: int | None = None,
+              height_levels: int | None = None) -> nn.Module:
     """``obs_dim`` -> 4 Q-values. ``agent.dueling`` uses TorchRL's ``DuelingMlpDQNet`` (separate
-    value and advantage streams, Q = V + A - mean(A)) with the paper's layer sizes instead of its
-    wide ELU defaults."""
+    value and advantage streams, Q = V + A - mean(A); ``agent.dueling_form=paper``: Q = V + A) with
+    the paper's layer sizes instead of its wide ELU defaults. ``height_levels`` (the map's, see
+    :func:`count_height_levels`) is needed only by ``agent.layers_per_levels``."""
     if agent.get("table", False):
         if obs_dim != 1 or not num_states:
             raise HopperError("agent.table needs env.observation=index")
         return QTable(num_states, float(agent.get("table_init", 0.0)))
-    hidden = [int(h) for h in agent.hidden]
+    hidden = hidden_sizes(agent, height_levels)
     if (agent.dueling and not hidden) or (hidden and min(hidden) < 1):
         raise HopperError(f"agent.hidden must list positive layer sizes (at least one for dueling), got {hidden}")
     if agent.activation not in ACTIVATIONS:
         raise HopperError(f"agent.activation must be one of {sorted(ACTIVATIONS)}, got {agent.activation!r}")
     act = ACTIVATIONS[agent.activation]
+    form = agent.get("dueling_form", "mean")
+    if form not in DUELING_FORMS:
+        raise HopperError(f"agent.dueling_form must be one of {DUELING_FORMS}, got {form!r}")
     if agent.dueling:
-        return DuelingMlpDQNet(
+        return (PaperDuelingMlpDQNet if form == "paper" else DuelingMlpDQNet)(
             NUM_ACTIONS,
             out_features_value=1,
             mlp_kwargs_feature={

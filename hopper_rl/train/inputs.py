@@ -23,6 +23,7 @@ from hopper_rl.terrain import Terrain, make_terrain
 
 START_MODES = ("fixed", "random")  # hopper_env.START_MODES, which would import torch
 REPLAY_KINDS = ("uniform", "prioritized")
+DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
@@ -104,6 +105,12 @@ def validate(cfg: DictConfig) -> None:
     for ok, message in checks:
         if not ok:
             raise HopperError(message)
+    form = _get(cfg, "agent.dueling_form")
+    if form is not None and form not in DUELING_FORMS:
+        raise HopperError(f"agent.dueling_form must be one of {DUELING_FORMS}, got {form!r}")
+    per_levels = _get(cfg, "agent.layers_per_levels")
+    if per_levels is not None and (isinstance(per_levels, bool) or not isinstance(per_levels, int) or per_levels < 1):
+        raise HopperError(f"agent.layers_per_levels must be a positive integer or null, got {per_levels!r}")
     if _get(cfg, "replay.kind") == "prioritized":
         alpha, beta = _number(cfg, "replay.alpha"), _number(cfg, "replay.beta")
         if not 0 <= alpha <= 1 or beta < 0:
