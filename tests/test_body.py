@@ -341,3 +341,33 @@ def test_environment_steps_with_the_oracles_gravity_scaled_rewards():
     env.reset()
     out = env.step(TensorDict({"action": torch.tensor([3])}, batch_size=[1]))
     assert out["next", "reward"].item() == pytest.approx(model.reward[0, 3], rel=1e-6)  # float32 in the env
+
+
+def test_recording_holds_the_body_with_window_and_draped_paths(tmp_path):
+    from hopper_rl.record.geometry import BODY_LIFT
+    from hopper_rl.record.readback import component_values, row_counts
+    from hopper_rl.record.rerun_recorder import RerunRecorder
+
+    t = site_terrain(_cube_with_mesa(), 0.0, 0.0, 600.0, 12, 12, 10.0)
+    path = min_energy_path(build_model(t)).path
+    rec = RerunRecorder(tmp_path / "r.rrd", "body")
+    rec.start(t, path)
+    rec.log_greedy(3, 30, path[:4], False, None)
+    rec.close()
+    counts = row_counts(tmp_path / "r.rrd")
+    for e in ("mesh", "window", "oracle", "greedy", "start", "goal"):
+        assert counts.get(f"/body3d/{e}") == 1, e
+    mesh = component_values(tmp_path / "r.rrd", "body3d/mesh", "Mesh3D:vertex_positions")[0][1]
+    assert np.allclose(mesh, t.site.body_vertices / 1000.0, atol=1e-4)  # the whole body, in km
+    strip = np.array(component_values(tmp_path / "r.rrd", "body3d/oracle", "LineStrips3D:strips")[0][1][0])
+    expected = np.array([t.site.points[y, x] for x, y in path])
+    expected *= 1.0 + BODY_LIFT * 600.0 / np.linalg.norm(expected, axis=1, keepdims=True)
+    assert np.allclose(strip, expected / 1000.0, atol=1e-4)  # draped on the surface under each cell
+    outline = np.array(component_values(tmp_path / "r.rrd", "body3d/window", "LineStrips3D:strips")[0][1][0])
+    assert np.allclose(outline[0], outline[-1])  # closed
+    # the outline's corners: 300 m east/west and north/south of the site's ray in the plane, cast
+    # onto the cube's face (x = A) off the mesa, then lifted 1 % of the window
+    assert np.abs(outline[:, 1]).max() == pytest.approx(0.3 * A / (A + B), rel=0.01)
+    assert np.abs(outline[:, 2]).max() == pytest.approx(0.3 * A / (A + B), rel=0.01)
+    greedy = component_values(tmp_path / "r.rrd", "body3d/greedy", "LineStrips3D:strips")
+    assert len(greedy[0][1][0]) == 4

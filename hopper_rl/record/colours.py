@@ -22,6 +22,8 @@ GREEDY_FAILED_COLOUR = (200, 0, 0)
 TRAJECTORY_COLOUR = (90, 90, 90)
 PERTURBED_COLOUR = (60, 0, 90)
 
+BODY_COLOUR = (170, 165, 155)  # a real body's whole mesh (terrain=body): neutral regolith grey
+WINDOW_COLOUR = (255, 215, 0)  # the site window's outline on it
 
 def _ramp(t: np.ndarray, stops: tuple[tuple[int, int, int], ...]) -> np.ndarray:
     """Piecewise-linear colour ramp through ``stops`` for ``t`` in (0, 1]; returns float RGB (N, 3)."""

@@ -206,3 +206,51 @@ def path_3d(cells: Sequence[Sequence[int]], mesh: Mesh) -> np.ndarray:
     xy = c.astype(np.float32) + np.float32(0.5)
     z = -(mesh.cell_height[c[:, 1], c[:, 0]] + np.float32(PATH_LIFT))
     return np.column_stack([xy, z]).astype(np.float32)
+
+
+# -- a real body in 3-D (terrain=body): the whole mesh, the window outlined, paths draped on it ----
+
+BODY_VIEW_UNIT = 1000.0  # metres per view unit: the body view is in kilometres
+BODY_LIFT = 0.01  # paths and the outline float this share of the window above the surface
+
+
+@dataclass(frozen=True)
+class BodyScene:
+    positions: np.ndarray  # (V, 3) float32, km, body frame (origin: centre of mass)
+    triangles: np.ndarray  # (T, 3) uint32
+    normals: np.ndarray  # (V, 3) float32, area-weighted vertex normals
+    outline: np.ndarray  # (K, 3) float32: the window's edge on the surface, closed
+    cell_points: np.ndarray  # (H, W, 3) float32: the surface under each cell centre, lifted
+    eye: tuple[float, float, float]  # a camera position looking down on the site
+
+
+def body_scene(site) -> BodyScene:  # noqa: ANN001 - a hopper_rl.terrain.body.Site
+    """The view data for a map on a real body, from its :class:`~hopper_rl.terrain.body.Site`."""
+    v = np.asarray(site.body_vertices, np.float64)
+    f = np.asarray(site.body_faces, np.int64)
+    tri = v[f]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # length = 2 x area: area-weighted
+    vn = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(vn, f[:, k], face_n)
+    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-30)
+
+    def lifted(p: np.ndarray) -> np.ndarray:
+        r = np.linalg.norm(p, axis=-1, keepdims=True)
+        return p * (1.0 + BODY_LIFT * site.window_m / r)
+
+    centre = np.asarray(site.points, np.float64).reshape(-1, 3).mean(0)
+    radius = float(np.linalg.norm(v, axis=1).max())
+    eye = centre / np.linalg.norm(centre) * 2.2 * radius / BODY_VIEW_UNIT
+    return BodyScene(
+        (v / BODY_VIEW_UNIT).astype(np.float32), f.astype(np.uint32), vn.astype(np.float32),
+        (lifted(np.asarray(site.outline, np.float64)) / BODY_VIEW_UNIT).astype(np.float32),
+        (lifted(np.asarray(site.points, np.float64)) / BODY_VIEW_UNIT).astype(np.float32),
+        (float(eye[0]), float(eye[1]), float(eye[2])),
+    )
+
+
+def body_path(cells: Sequence[Sequence[int]], scene: BodyScene) -> np.ndarray:
+    """``(N, 3)`` points of a cell path draped on the body (km), one per cell centre."""
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    return scene.cell_points[c[:, 1], c[:, 0]].astype(np.float32)

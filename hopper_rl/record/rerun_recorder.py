@@ -10,6 +10,9 @@ Entities:
 - ``map/image`` (static RGB level map), ``map/start``, ``map/goal``, ``map/perturbed`` (crosses),
   ``map/oracle`` (static min-energy path), ``map/trajectory`` and ``map/greedy`` (per episode);
 - ``terrain3d/mesh``, ``terrain3d/oracle``, ``terrain3d/greedy``, ``terrain3d/start|goal``;
+- for a map on a real body (``terrain=body``): ``body3d/mesh`` (the whole body, km),
+  ``body3d/window`` (the site window's edge on the surface), ``body3d/oracle``, ``body3d/greedy``
+  and ``body3d/start|goal`` draped on it, in a "body" view beside the level map;
 - ``metrics/<name>`` scalars on the ``episode`` and ``frame`` sequence timelines, and
   ``eval/energy``, ``eval/reached`` at each greedy evaluation.
 """
@@ -33,7 +36,16 @@ import rerun.blueprint as rrb
 from hopper_rl.errors import HopperError
 from hopper_rl.record import colours as pal
 from hopper_rl.record.base import Recorder
-from hopper_rl.record.geometry import Mesh, cell_centres, crosses, path_3d, terrain_mesh
+from hopper_rl.record.geometry import (
+    BodyScene,
+    Mesh,
+    body_path,
+    body_scene,
+    cell_centres,
+    crosses,
+    path_3d,
+    terrain_mesh,
+)
 from hopper_rl.terrain.level_map import Cell, Terrain
 
 log = logging.getLogger(__name__)
@@ -71,11 +83,13 @@ def recording_id_for(run_name: str) -> str:
     return f"{run_name}-{uuid.uuid4().hex[:12]}"
 
 
-def default_blueprint(terrain_shape: tuple[int, int] | None = None) -> rrb.Blueprint:
+def default_blueprint(terrain_shape: tuple[int, int] | None = None,
+                      body_eye: tuple[float, float, float] | None = None) -> rrb.Blueprint:
     """Map and 3-D terrain on the left, metric plots on the right; side panels collapsed.
 
     Collapsed panels and a time cursor that does not move once a file is loaded (see PLAY_STATE)
-    make screenshots of the same file pixel-stable.
+    make screenshots of the same file pixel-stable. ``body_eye`` (a map on a real body): the
+    body's 3-D view sits beside the level map, its camera at ``body_eye`` looking at the centre.
     """
     # Line styles live in the blueprint, not in the data, so every row of metrics/<name> is an
     # episode (a static SeriesLines row there would be one more row to explain when reading back).
@@ -91,7 +105,7 @@ def default_blueprint(terrain_shape: tuple[int, int] | None = None) -> rrb.Bluep
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial2DView(origin="map", name="level map"),
+                _map_views(body_eye),
                 rrb.Spatial3DView(origin="terrain3d", name="3-D terrain", eye_controls=_eye(terrain_shape)),
                 row_shares=[1.2, 1.0],
             ),
@@ -103,6 +117,15 @@ def default_blueprint(terrain_shape: tuple[int, int] | None = None) -> rrb.Bluep
         rrb.TimePanel(state="collapsed", timeline="episode", play_state=PLAY_STATE),
         collapse_panels=False,
     )
+
+
+def _map_views(body_eye: tuple[float, float, float] | None):  # noqa: ANN202 - a blueprint container
+    level_map = rrb.Spatial2DView(origin="map", name="level map")
+    if body_eye is None:
+        return level_map
+    body = rrb.Spatial3DView(origin="body3d", name="body", eye_controls=rrb.EyeControls3D(
+        kind="Orbital", position=body_eye, look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)))
+    return rrb.Horizontal(level_map, body)
 
 
 def _eye(terrain_shape: tuple[int, int] | None) -> rrb.EyeControls3D | None:
@@ -206,6 +229,7 @@ class RerunRecorder(Recorder):
         self._buffer: list[dict] = []
         self._success_tail = np.zeros(0, dtype=np.float64)  # last window-1 successes, for the rate
         self._mesh: Mesh | None = None
+        self._body: BodyScene | None = None
         self._server: subprocess.Popen | None = None
         self._closed = False
 
@@ -281,7 +305,12 @@ class RerunRecorder(Recorder):
                                                      draw_order=DRAW_MARKS), static=True)
         # The 3-D camera depends on the map size, known only now: replace the default blueprint
         # given to the sinks at open time by one with the camera placed for this map.
-        rec.send_blueprint(default_blueprint((h, w)), make_active=True, make_default=True)
+        site = getattr(terrain, "site", None)
+        self._body = body_scene(site) if site is not None else None
+        rec.send_blueprint(default_blueprint((h, w), None if self._body is None else self._body.eye),
+                           make_active=True, make_default=True)
+        if self._body is not None:
+            self._log_body(terrain, oracle_path)
         mesh = terrain_mesh(terrain)
         self._mesh = mesh
         # x right (columns), y back (rows grow towards the viewer), z down: right-handed, so the
@@ -302,6 +331,22 @@ class RerunRecorder(Recorder):
                                                   show_labels=False, draw_order=DRAW_ORACLE), static=True)
             rec.log("terrain3d/oracle", rr.LineStrips3D([path_3d(oracle_path, mesh)], radii=0.15,
                                                         colors=[pal.ORACLE_COLOUR]), static=True)
+
+    def _log_body(self, terrain: Terrain, oracle_path: list[Cell] | None) -> None:
+        """The whole body (km, z up: the model's own frame is right-handed), the window, the marks."""
+        rec, b = self.rec, self._body
+        rec.log("body3d", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log("body3d/mesh", rr.Mesh3D(vertex_positions=b.positions, triangle_indices=b.triangles,
+                                         vertex_normals=b.normals, albedo_factor=pal.BODY_COLOUR), static=True)
+        rec.log("body3d/window", rr.LineStrips3D([b.outline], radii=rr.Radius.ui_points(2.0),
+                                                 colors=[pal.WINDOW_COLOUR]), static=True)
+        rec.log("body3d/start", rr.Points3D(body_path([terrain.start], b), radii=rr.Radius.ui_points(6.0),
+                                            colors=[pal.START_COLOUR]), static=True)
+        rec.log("body3d/goal", rr.Points3D(body_path([terrain.goal], b), radii=rr.Radius.ui_points(6.0),
+                                           colors=[pal.GOAL_COLOUR]), static=True)
+        if oracle_path:
+            rec.log("body3d/oracle", rr.LineStrips3D([body_path(oracle_path, b)], radii=rr.Radius.ui_points(3.0),
+                                                     colors=[pal.ORACLE_COLOUR]), static=True)
 
     # -- episode metrics ----------------------------------------------------------------------
     def log_episodes(self, rows: list[dict]) -> None:
@@ -382,10 +427,15 @@ class RerunRecorder(Recorder):
             if self._mesh is not None:
                 self.rec.log("terrain3d/greedy", rr.LineStrips3D([path_3d(path, self._mesh)], radii=0.25,
                                                                  colors=[colour]))
+            if self._body is not None:
+                self.rec.log("body3d/greedy", rr.LineStrips3D([body_path(path, self._body)],
+                                                              radii=rr.Radius.ui_points(2.0), colors=[colour]))
         else:
             # Without a path the views would keep showing the previous evaluation's one.
             self.rec.log("map/greedy", rr.Clear(recursive=False))
             self.rec.log("terrain3d/greedy", rr.Clear(recursive=False))
+            if self._body is not None:
+                self.rec.log("body3d/greedy", rr.Clear(recursive=False))
         # Evaluations are rare (tens per run), so logging these one by one costs nothing.
         self.rec.log("eval/reached", rr.Scalars(float(bool(reached))))
         if energy is not None and math.isfinite(energy):
