@@ -109,12 +109,16 @@ def test_hard_update_copies_every_k_learning_steps():
         assert same() == (call % 3 == 0), call
 
 
-def test_prioritized_replay_samples_by_priority_and_updates_priorities():
+@pytest.mark.parametrize("seed", range(20))
+def test_prioritized_replay_samples_by_priority_and_updates_priorities(seed):
     cfg = compose_cfg("replay=prioritized")
-    rb = make_replay(cfg.replay, batch_size=64, seed=0)
+    rb = make_replay(cfg.replay, batch_size=64, seed=seed)
     rb.extend(TensorDict({"observation": torch.arange(100.0).unsqueeze(-1)}, batch_size=[100]))
     prio = torch.full((100,), 1e-3)
-    prio[7] = 100.0
+    # P(7) = 1e4^0.6 / (1e4^0.6 + 99 * 1e-3^0.6) = 0.994: about 0.4 of 64 draws miss it, and more
+    # than 6 misses (below 0.9) has probability ~1e-7. (With 100.0, P(7) = 0.91 sat at the
+    # threshold and 8 of seeds 0-19 failed.) Uniform sampling would give 0.01.
+    prio[7] = 1e4
     rb.update_priority(torch.arange(100), prio)
     s = rb.sample()
     assert (s["index"] == 7).float().mean() > 0.9
