@@ -37,6 +37,7 @@ from hopper_rl.errors import EXIT_BAD_INPUT, HopperError, exit_on_error
 # another reason too: Hydra imports it for SweepReport in every entry point (plan included).
 
 FAILED = "failed.json"
+INTERRUPTED = "interrupted.json"  # a sweep job in its own cluster process, stopped with a checkpoint
 
 
 def _exit_on_sigterm(signum: int, _frame: object) -> None:
@@ -59,12 +60,19 @@ class SweepReport(Callback):
     other processes)."""
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        failed = sorted(Path(str(config.hydra.sweep.dir)).rglob(FAILED))
-        if not failed:
-            return
-        where = ", ".join(str(p.parent) for p in failed)
-        print(f"error: {len(failed)} sweep job(s) failed on bad input (see {FAILED} in {where})", file=sys.stderr)
-        sys.exit(EXIT_BAD_INPUT)
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        failed = sorted(sweep_dir.rglob(FAILED))
+        interrupted = sorted(sweep_dir.rglob(INTERRUPTED))
+        if interrupted:
+            where = ", ".join(str(p.parent) for p in interrupted)
+            print(f"interrupted: {len(interrupted)} sweep job(s) stopped with a resumable checkpoint ({where}); "
+                  f"to continue, run the same command with hydra.sweep.dir={sweep_dir} resume=true", file=sys.stderr)
+        if failed:
+            where = ", ".join(str(p.parent) for p in failed)
+            print(f"error: {len(failed)} sweep job(s) failed on bad input (see {FAILED} in {where})", file=sys.stderr)
+            sys.exit(EXIT_BAD_INPUT)
+        if interrupted:
+            sys.exit(128 + signal.SIGTERM)
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
@@ -77,6 +85,7 @@ def main(cfg: DictConfig) -> dict | None:
     multirun = hc.mode == RunMode.MULTIRUN
     if multirun:
         (run_dir / FAILED).unlink(missing_ok=True)  # from an earlier try of this sweep
+        (run_dir / INTERRUPTED).unlink(missing_ok=True)
     try:
         from hopper_rl.train.inputs import prepare
 
@@ -93,6 +102,15 @@ def main(cfg: DictConfig) -> dict | None:
             where = f"hydra.sweep.dir={hc.sweep.dir}" if multirun else f"hydra.run.dir={run_dir}"
             print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true",
                   file=sys.stderr)
+            if multirun and os.environ.get("SUBMITIT_FOLDER"):
+                # A job in a process of its own on a cluster (submitit: Slurm or local), pre-empted
+                # alone (`scancel --signal=TERM`): the other jobs run on regardless. Ending normally
+                # lets the sweep finish (without a result file the driver cannot tell that the job
+                # ended when Slurm has no accounting database); SweepReport then says to resume.
+                _write_json(run_dir / INTERRUPTED, {"signal": signal.Signals(exc.signum).name, "frames": exc.frames,
+                                                    "total_frames": exc.total_frames, "job": hc.job.num,
+                                                    "overrides": list(hc.overrides.task)})
+                return None
             sys.exit(exc.exit_code)  # in a sweep this ends the sweep too: the later jobs wait for the resume
     except HopperError as exc:
         if not multirun:
