@@ -75,6 +75,19 @@ def test_perturbation_counts_and_reproducibility(percent, count):
     assert perturb(base, percent, seed=4).perturbed != p.perturbed
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_perturbation_excludes_start_and_goal(seed):
+    # On 900 cells a few percent almost never draws the start or goal, so the test above cannot
+    # tell whether they are excluded. Here 7 of 9 cells change: drawn from all 9, the start or the
+    # goal would be among them with probability 35/36 for each seed.
+    base = Terrain(np.zeros((3, 3), dtype=int), (0, 2), (2, 0))
+    p = perturb(base, 100 * 7 / 9, seed=seed)
+    assert set(p.perturbed) == {(x, y) for x in range(3) for y in range(3)} - {(0, 2), (2, 0)}
+    assert p.levels[2, 0] == 0 and p.levels[0, 2] == 0
+    with pytest.raises(HopperError, match="cannot perturb 8 cells of a map with 7 free cells"):
+        perturb(base, 100 * 8 / 9, seed=seed)
+
+
 def test_make_terrain_applies_perturbation():
     t = make_terrain({"_target_": "hopper_rl.terrain.surface_b", "perturb": {"percent": 2, "seed": 0}})
     assert len(t.perturbed) == 18
