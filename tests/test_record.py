@@ -7,7 +7,6 @@ import pathlib
 import socket
 import subprocess
 import sys
-import time
 import urllib.request
 
 import numpy as np
@@ -15,14 +14,11 @@ import pytest
 from omegaconf import OmegaConf
 
 from hopper_rl.errors import HopperError
-from hopper_rl.record import Recorder, make_recorder
+from hopper_rl.record import Recorder, make_recorder, readback
 from hopper_rl.record.colours import SEA_LEVEL, level_colours
 from hopper_rl.record.geometry import blocky_mesh, path_3d, terrain_mesh
+from hopper_rl.record.rerun_recorder import RerunRecorder
 from hopper_rl.terrain.generators import discrete, perturb, surface_a
-
-rerun = pytest.importorskip("rerun")
-from hopper_rl.record import readback  # noqa: E402  (needs rerun)
-from hopper_rl.record.rerun_recorder import RerunRecorder  # noqa: E402
 
 RERUN_CLI = pathlib.Path(sys.executable).with_name("rerun")
 
@@ -217,17 +213,26 @@ def test_without_start_and_empty_greedy(tmp_path):
     assert readback.row_counts(tmp_path / "recording.rrd")["/map/greedy"] == 2
 
 
-def test_batched_logging_is_cheap(tmp_path):
-    # Logged one by one, 10 000 rows x 7 metrics would take ~3 s (41 us each); columns take ms.
+def test_episode_rows_are_sent_as_columns(tmp_path):
+    # Logged one by one, 10 000 rows x 7 metrics would take ~3 s (41 us each); columns take ms
+    # (benchmarks/results/recording_overhead.md). What is tested is the batching that makes it
+    # cheap: one send_columns per metric per 500 rows, no per-row log call; not a wall-clock time.
     rec = RerunRecorder(tmp_path / "fast.rrd", "fast", flush_every=500)
+    calls: list[str] = []
+    send_columns, log = rec.rec.send_columns, rec.rec.log
+    rec.rec.send_columns = lambda entity, *a, **k: (calls.append(f"columns {entity}"), send_columns(entity, *a, **k))[1]
+    rec.rec.log = lambda entity, *a, **k: (calls.append(f"log {entity}"), log(entity, *a, **k))[1]
     batch = rows(0, 10_000, nan_loss_every=9)
-    t0 = time.perf_counter()
     for i in range(0, len(batch), 250):
         rec.log_episodes(batch[i:i + 250])
-    elapsed = time.perf_counter() - t0
     rec.close()
-    assert readback.row_counts(tmp_path / "fast.rrd")["/metrics/steps"] == 10_000
-    assert elapsed < 1.0, f"{elapsed:.3f} s for 10 000 rows"
+    assert not [c for c in calls if c.startswith("log metrics/")]
+    assert sorted(set(calls)) == sorted(f"columns metrics/{m}" for m in
+                                        ("steps", "return", "success", "success_rate", "epsilon", "loss", "qtarget"))
+    assert len(calls) == 20 * 7  # 10 000 rows / 500 per flush, 7 metrics each
+    counts = readback.row_counts(tmp_path / "fast.rrd")
+    assert counts["/metrics/steps"] == 10_000
+    assert counts["/metrics/loss"] == 10_000 - 1112  # the NaN losses (every 9th episode) are dropped
 
 
 def test_serve_mode_binds_loopback_and_saves(tmp_path):
@@ -249,9 +254,7 @@ def test_serve_mode_binds_loopback_and_saves(tmp_path):
 
 def listening_addresses(port: int) -> set[str]:
     """IPv4 addresses with a listening TCP socket on ``port`` (from /proc/net/tcp)."""
-    proc = pathlib.Path("/proc/net/tcp")
-    if not proc.exists():
-        pytest.skip("needs /proc/net/tcp")
+    proc = pathlib.Path("/proc/net/tcp")  # Linux, where this project runs: its absence is a failure
     out = set()
     for line in proc.read_text().splitlines()[1:]:
         local, state = line.split()[1], line.split()[3]
