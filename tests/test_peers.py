@@ -1,16 +1,16 @@
 """The peer baseline (benchmarks/peers): the Gymnasium wrapper is our MDP, and the SB3 DQN runner
-returns well-formed, reproducible results. Skipped where the ``peers`` extra is not installed."""
+returns well-formed, reproducible results. Needs the ``peers`` extra (``make test`` installs it):
+without it these tests error instead of skipping. Runs are bounded by frames, never by a wall-clock
+cap (``wall_cap_s=inf``), so no result depends on the machine's load."""
 
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
 import pytest
 from conftest import ROOT, random_levels
-
-pytest.importorskip("gymnasium")
-pytest.importorskip("stable_baselines3")
 
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
@@ -130,7 +130,7 @@ def _without_timing(r: dict) -> dict:
 
 
 def test_short_sb3_run_is_well_formed_and_reproducible():
-    runs = [run_sb3_dqn(tiny(), seed=1, wall_cap_s=60, max_frames=500, eval_every=100) for _ in range(2)]
+    runs = [run_sb3_dqn(tiny(), seed=1, wall_cap_s=math.inf, max_frames=500, eval_every=100) for _ in range(2)]
     r = runs[0]
     for key in ("reached_optimal", "seconds", "frames", "final_energy", "final_steps", "oracle_energy",
                 "oracle_steps"):
@@ -163,5 +163,5 @@ def test_load_terrain_matches_the_generators():
 
 def test_sb3_reaches_the_optimum_on_the_tiny_map():
     # ~1000 frames (2 s) with torch 2.14.1 / SB3 2.9.2; the frame budget leaves a wide margin.
-    r = run_sb3_dqn(tiny(), seed=0, wall_cap_s=120, max_frames=30_000, eval_every=250)
+    r = run_sb3_dqn(tiny(), seed=0, wall_cap_s=math.inf, max_frames=30_000, eval_every=250)
     assert r["reached_optimal"], r
