@@ -4,7 +4,6 @@ directory; the launcher presets in ``conf/hydra/launcher/`` compose."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import statistics
 
@@ -69,7 +68,6 @@ def test_joblib_multirun_and_analysis_with_a_failed_job(tmp_path):
 
 
 def test_submitit_local_multirun_and_analysis(tmp_path):
-    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     d, r = sweep(tmp_path, ["hydra/launcher=isolated"], "seed=0,1")
     assert r.returncode == 0, r.stderr[-2000:]
     runs = summaries(d, 2)
@@ -88,8 +86,8 @@ def _compose_launcher(name: str):
     ("ray_local", "RayLauncher"), ("ray_cluster", "RayLauncher"),
 ])
 def test_launcher_presets_compose(name, target):
-    if target == "RayLauncher" and importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None:
-        pytest.skip("hydra-ray-launcher is not installed (pip install hydra-ray-launcher)")
+    # The sweep and ray extras are part of `make test`'s install: a missing launcher plugin makes
+    # this fail (Hydra cannot compose the preset), it is not skipped.
     cfg = _compose_launcher(name)
     assert cfg.hydra.launcher._target_.endswith(target)
     if name == "slurm":
