@@ -10,7 +10,9 @@ from typing import Any
 
 import torch
 from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer, TensorDictReplayBuffer
+from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 
+from hopper_rl.agents.segment_sampler import SAMPLINGS, SegmentPrioritizedSampler
 from hopper_rl.errors import HopperError
 
 PRIORITY_KEY = "td_error"
@@ -28,10 +30,21 @@ def make_replay(replay: Any, batch_size: int, seed: int | None = None) -> Tensor
     elif replay.kind == "prioritized":
         if not 0 <= float(replay.alpha) <= 1 or float(replay.beta) < 0:
             raise HopperError("replay.alpha must be in [0, 1] and replay.beta >= 0")
-        buffer = TensorDictPrioritizedReplayBuffer(
-            alpha=float(replay.alpha), beta=float(replay.beta), eps=float(replay.eps),
-            storage=storage, batch_size=batch_size, priority_key=PRIORITY_KEY,
-        )
+        sampling = replay.get("sampling", "independent")
+        if sampling == "independent":  # TorchRL's: B independent draws on the total priority
+            buffer = TensorDictPrioritizedReplayBuffer(
+                alpha=float(replay.alpha), beta=float(replay.beta), eps=float(replay.eps),
+                storage=storage, batch_size=batch_size, priority_key=PRIORITY_KEY,
+            )
+        elif sampling == "segments":  # Eq. 17: one draw in each of B equal priority segments
+            sampler = SegmentPrioritizedSampler(
+                int(replay.size), float(replay.alpha), float(replay.beta), float(replay.eps),
+                generator=None if seed is None else torch.Generator().manual_seed(int(seed)),
+            )
+            buffer = TensorDictReplayBuffer(storage=storage, sampler=sampler, batch_size=batch_size,
+                                            priority_key=PRIORITY_KEY)
+        else:
+            raise HopperError(f"replay.sampling must be one of {SAMPLINGS}, got {sampling!r}")
     else:
         raise HopperError(f"replay.kind must be 'uniform' or 'prioritized', got {replay.kind!r}")
     if seed is not None:
@@ -40,7 +53,7 @@ def make_replay(replay: Any, batch_size: int, seed: int | None = None) -> Tensor
 
 
 def is_prioritized(buffer: TensorDictReplayBuffer) -> bool:
-    return isinstance(buffer, TensorDictPrioritizedReplayBuffer)
+    return isinstance(buffer.sampler, PrioritizedSampler)
 
 
 def anneal_beta(buffer: TensorDictReplayBuffer, replay: Any, frames: int, total_frames: int) -> float:

@@ -24,6 +24,7 @@ from hopper_rl.terrain import Terrain, make_terrain
 START_MODES = ("fixed", "random")  # hopper_env.START_MODES, which would import torch
 REPLAY_KINDS = ("uniform", "prioritized")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
+SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
@@ -108,6 +109,11 @@ def validate(cfg: DictConfig) -> None:
     form = _get(cfg, "agent.dueling_form")
     if form is not None and form not in DUELING_FORMS:
         raise HopperError(f"agent.dueling_form must be one of {DUELING_FORMS}, got {form!r}")
+    sampling = _get(cfg, "replay.sampling")
+    if sampling is not None and sampling not in SAMPLINGS:
+        raise HopperError(f"replay.sampling must be one of {SAMPLINGS}, got {sampling!r}")
+    if sampling == "segments" and _get(cfg, "replay.kind") != "prioritized":
+        raise HopperError("replay.sampling=segments needs replay=prioritized (segments of the total priority)")
     per_levels = _get(cfg, "agent.layers_per_levels")
     if per_levels is not None and (isinstance(per_levels, bool) or not isinstance(per_levels, int) or per_levels < 1):
         raise HopperError(f"agent.layers_per_levels must be a positive integer or null, got {per_levels!r}")
