@@ -1,5 +1,6 @@
 import copy
 import itertools
+from pathlib import Path
 
 import pytest
 import torch
@@ -133,3 +134,160 @@ def test_prioritized_replay_samples_by_priority_and_updates_priorities(seed):
 def test_uniform_replay_is_not_prioritized():
     rb = make_replay(compose_cfg("replay=uniform").replay, batch_size=8)
     assert type(rb).__name__ == "TensorDictReplayBuffer"
+
+
+# ---------------------------------------------------------------------------------------------
+# The learning step, exactly: PlainDQNLoss = DQNLoss, PER priorities, β schedule, target copies
+# ---------------------------------------------------------------------------------------------
+def _reference_pair(agent, weights: bool, reward_key: str = "reward"):
+    """PlainDQNLoss and TorchRL's DQNLoss over one network with one (perturbed) target."""
+    torch.manual_seed(3)
+    qnet = make_qnet(agent, 3)
+    plain, _ = make_loss(agent, make_actor(qnet, SPEC), qnet)
+    ref_net = copy.deepcopy(qnet)
+    ref, _ = make_loss(agent, make_actor(ref_net, SPEC))
+    with torch.no_grad():
+        for p in plain.target_value_network_params.values(True, True):
+            p.add_(torch.randn_like(p))
+        ref.target_value_network_params.update_(plain.target_value_network_params.clone())
+    for loss in (plain, ref):
+        loss.set_keys(reward=reward_key)
+    batch = _batch()
+    batch["next", "terminated"][::3] = True
+    if reward_key != "reward":
+        batch["next", reward_key] = batch["next", "reward"] * 2 - 1
+    if weights:
+        batch["priority_weight"] = torch.rand(len(batch))
+    return plain, qnet, ref, ref_net, batch
+
+
+@pytest.mark.parametrize("name,reduction,weights,reward_key", [
+    ("dqn", "mean", False, "reward"), ("double", "mean", True, "reward"),
+    ("double_dueling", "mean", True, "learning_reward"), ("dueling", "sum", True, "reward"),
+    ("double", "sum", False, "learning_reward")])
+def test_plain_dqn_loss_equals_torchrl_dqn_loss(name, reduction, weights, reward_key):
+    agent = _agent(name)
+    agent.loss_reduction = reduction
+    plain, qnet, ref, ref_net, batch = _reference_pair(agent, weights, reward_key)
+    b1, b2 = batch.clone(), batch.clone()
+    out, expected = plain(b1)["loss"], ref(b2)["loss"]
+    torch.testing.assert_close(out, expected, rtol=1e-6, atol=1e-7)
+    torch.testing.assert_close(b1["td_error"], b2["td_error"], rtol=1e-6, atol=1e-7)
+    out.backward()
+    expected.backward()
+    for p, q in zip(qnet.parameters(), ref_net.parameters(), strict=True):
+        torch.testing.assert_close(p.grad, q.grad, rtol=1e-5, atol=1e-7)
+
+
+def test_plain_dqn_loss_target_follows_hard_update_and_checkpoint_loads():
+    agent = _agent("double_dueling")
+    agent.target_update_interval = 2
+    qnet = make_qnet(agent, 3)
+    loss, updater = make_loss(agent, make_actor(qnet, SPEC), qnet)
+    x = torch.randn(5, 3)
+    with torch.no_grad():
+        for p in qnet.parameters():
+            p.add_(0.5)
+    assert not torch.equal(loss.nets.target(x), qnet(x))
+    updater.step()
+    updater.step()  # call K = 2: HardUpdate copies in place into the tensors the target net uses
+    assert torch.equal(loss.nets.target(x), qnet(x))
+    saved = {k: v + 1.0 for k, v in loss.target_value_network_params.state_dict().items()}
+    loss.load_target_state_dict(saved)
+    assert not torch.equal(loss.nets.target(x), qnet(x))
+    assert all(torch.equal(a, b) for a, b in zip(loss.nets.target.state_dict().values(), saved.values(), strict=True))
+
+
+def _run(*overrides: str):
+    """A loop Run on the tiny map (no files written: it never enters run_loop)."""
+    from hopper_rl.train.build import build
+    from hopper_rl.train.inputs import prepare
+    from hopper_rl.train.loop import Run, Settings, StopOnSignal
+    from hopper_rl.train.state import RunState
+
+    cfg = compose_cfg("agent=double_dueling", "replay=prioritized", *TINY, "agent.learning_starts=0", *overrides)
+    inputs = prepare(cfg)
+    torch.manual_seed(0)
+    parts = build(cfg, inputs)
+    s = Settings.of(cfg)
+    return Run(cfg, s, Path("/nonexistent"), "test", inputs, parts,
+               RunState(1, inputs.terrain.start, s.eval_every, s.ckpt_every), StopOnSignal())
+
+
+def _fill(run, n: int) -> TensorDict:
+    """n hand-made transitions (states i mod cells, actions i mod 4) from the environment's own tables."""
+    env = run.parts.env
+    s = torch.arange(n) % env.observations.shape[0]
+    a = torch.arange(n) % 4
+    nxt, r, term = env.transition(s, a)
+    obs = env.observations
+    batch = TensorDict({"observation": obs[s], "action": a, "cell": env.cells[s],
+                        "next": {"observation": obs[nxt], "reward": r.unsqueeze(-1), "terminated": term.unsqueeze(-1),
+                                 "done": term.unsqueeze(-1)}}, batch_size=[n])
+    run.parts.buffer.extend(batch.select(*run.parts.keys))
+    return batch
+
+
+def test_one_learning_step_sets_priorities_to_abs_td_error_plus_eps_to_alpha():
+    from hopper_rl.train import loop
+
+    run = _run("agent.batch_size=8", "agent.target_update_interval=1000")
+    parts, rcfg = run.parts, run.cfg.replay
+    batch = _fill(run, 12)
+    batch["next", "terminated"][0] = True  # one terminal row, hand-set: no bootstrap for it
+    parts.buffer.storage.set(0, batch[0].select(*parts.keys))
+    qnet, target = copy.deepcopy(parts.qnet), copy.deepcopy(parts.loss.nets.target)
+    with torch.no_grad():  # independently: y = r + γ (1 - term) Q_target(s', argmax_a Q(s', a)) (Double DQN)
+        q_sa = qnet(batch["observation"]).gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1)
+        a_star = qnet(batch["next", "observation"]).argmax(-1, keepdim=True)
+        best = target(batch["next", "observation"]).gather(-1, a_star).squeeze(-1)
+        y = batch["next", "reward"].squeeze(-1) + 0.9 * (~batch["next", "terminated"].squeeze(-1)).float() * best
+    expected = ((q_sa - y).abs() + float(rcfg.eps)) ** float(rcfg.alpha)
+    sampled = []
+    real_sample = parts.buffer.sample
+    parts.buffer.sample = lambda: sampled.append(real_sample()) or sampled[-1]
+    tree = lambda: parts.buffer.sampler.state_dict()["_sum_tree"]  # noqa: E731
+    before = torch.tensor([tree()[i] for i in range(12)])
+    loop.learn(run)
+    assert run.state.progress.updates == 1 and len(sampled) == 1
+    idx = sampled[0]["index"].unique().tolist()
+    after = torch.tensor([tree()[i] for i in range(12)])
+    for i in range(12):
+        if i in idx:
+            assert after[i].item() == pytest.approx(expected[i].item(), rel=1e-5), i
+        else:
+            assert after[i] == before[i], i  # not sampled: not touched
+    assert 0 < len(idx) < 12 and not torch.allclose(after[idx], before[idx])
+
+
+@pytest.mark.parametrize("anneal", [None, 400])
+def test_beta_is_annealed_from_start_to_end_over_the_run(anneal):
+    from hopper_rl.train import loop
+
+    run = _run("collector.total_frames=1000", f"replay.beta_anneal_frames={'null' if anneal is None else anneal}")
+    _fill(run, 40)
+    beta, end = float(run.cfg.replay.beta), float(run.cfg.replay.beta_end)
+    horizon = anneal or 1000
+    for frames, want in [(0, beta), (horizon // 2, (beta + end) / 2), (horizon, end), (1000, end)]:
+        run.state.progress.frames = frames
+        loop.learn(run)
+        assert run.parts.buffer.sampler.beta == pytest.approx(want, abs=1e-12), frames
+    assert beta < end
+
+
+def test_target_equals_online_exactly_at_calls_k_2k_and_differs_between():
+    from hopper_rl.train import loop
+
+    k = 3
+    run = _run(f"agent.target_update_interval={k}", "agent.batch_size=8")
+    _fill(run, 40)
+    parts = run.parts
+    online = lambda: list(parts.qnet.parameters())  # noqa: E731
+    targets = {"loss params": lambda: list(parts.loss.target_value_network_params.values(True, True)),
+               "plain target net": lambda: list(parts.loss.nets.target.parameters()),
+               "Qtarget scorer": lambda: list(parts.target_values.target.parameters())}
+    for call in range(1, 3 * k + 2):
+        loop.learn(run)
+        for name, params in targets.items():
+            same = all(torch.equal(p, q) for p, q in zip(online(), params(), strict=True))
+            assert same == (call % k == 0), (name, call)

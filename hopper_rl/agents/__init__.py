@@ -2,9 +2,11 @@
 Factories are named after their config groups: ``agent`` -> :func:`make_actor` / :func:`make_loss`,
 ``replay`` -> :func:`make_replay`."""
 
-from hopper_rl.agents.loss import TargetValues, make_loss, make_optimizer
+from hopper_rl.agents.learning import learning_reward_postproc, weight_duplicates
+from hopper_rl.agents.loss import PlainDQNLoss, TargetValues, make_loss, make_optimizer
 from hopper_rl.agents.networks import make_actor, make_qnet
-from hopper_rl.agents.replay import anneal_beta, is_prioritized, make_replay
+from hopper_rl.agents.replay import anneal_beta, is_prioritized, make_replay, replay_keys
 
-__all__ = ["anneal_beta", "is_prioritized", "make_actor", "make_loss", "make_optimizer", "make_qnet",
-           "make_replay", "TargetValues"]
+__all__ = ["anneal_beta", "is_prioritized", "learning_reward_postproc", "make_actor", "make_loss",
+           "make_optimizer", "make_qnet", "make_replay", "PlainDQNLoss", "replay_keys", "TargetValues",
+           "weight_duplicates"]

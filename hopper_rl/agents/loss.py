@@ -1,4 +1,14 @@
-"""The DQN family's loss (Eq. 9-13), target-network copies and optimiser, from TorchRL parts."""
+"""The DQN family's loss (Eq. 9-13), target-network copies and optimiser, from TorchRL parts.
+
+:class:`PlainDQNLoss` is TorchRL's ``DQNLoss`` (same parameters, target parameters, keys, value
+estimator settings, ``td_error`` output and ``HardUpdate``), with its ``forward`` computed on plain
+modules. Why: ``DQNLoss.forward`` swaps the online and target parameters into the actor with
+``to_module`` three times per call and runs the TensorDict actor; for the paper's 8-15-15-4 net
+that was ~1.6 ms of a ~2 ms update on this machine (``benchmarks/results/pipeline_overhead.md``).
+Here the target network is a plain copy of the Q network whose tensors *are* the loss's target
+parameters (bound once), so ``HardUpdate``'s in-place copies reach it with no swap at all.
+``tests/test_agents.py`` checks loss, gradients and ``td_error`` against ``DQNLoss.forward``.
+"""
 
 from __future__ import annotations
 
@@ -6,40 +16,101 @@ import copy
 from typing import Any
 
 import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import nn
 from torchrl.modules import QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
+from torchrl.objectives.utils import distance_loss
 
 from hopper_rl.errors import HopperError
 
 OPTIMIZERS = {"rmsprop": torch.optim.RMSprop, "adam": torch.optim.Adam, "sgd": torch.optim.SGD}
 
 
-def make_loss(agent: Any, actor: QValueActor) -> tuple[DQNLoss, HardUpdate]:
+class _PlainNets:
+    """The online and target Q networks as plain modules; not an ``nn.Module`` on purpose, so the
+    loss does not register them (the optimiser takes ``loss.parameters()``)."""
+
+    def __init__(self, online: nn.Module, target: nn.Module) -> None:
+        self.online, self.target = online, target
+
+
+class PlainDQNLoss(DQNLoss):
+    """``DQNLoss`` whose forward runs the Q network and a bound target copy directly.
+
+    Same result as ``DQNLoss.forward`` for a TD(0) estimator on a ``QValueActor`` over ``qnet``:
+    ``y = r + γ (1 − terminated) Q_target(s', a*)`` (``a*`` from the target net, or the online one
+    for Double DQN), loss ``distance(Q(s, a), y)`` reduced with the ``priority_weight`` key as
+    TorchRL reduces it (weighted mean ``Σ w l / Σ w``, or ``Σ w l``), and ``(Q(s, a) − y)²`` written
+    to the priority key."""
+
+    def __init__(self, actor: QValueActor, qnet: nn.Module, gamma: float, **kwargs: Any) -> None:
+        super().__init__(actor, delay_value=True, **kwargs)
+        self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+        self.gamma = float(gamma)
+        # Bound by make_loss once HardUpdate is attached (reading the target parameters before
+        # that makes TorchRL warn that no updater is associated with them).
+        self.nets = _PlainNets(qnet, copy.deepcopy(qnet).requires_grad_(False))
+
+    def bind_target(self) -> None:
+        """Make the plain target net use the loss's target tensors (again after they are replaced,
+        e.g. by ``load_state_dict``)."""
+        target_actor = QValueActor(self.nets.target, in_keys=["observation"], spec=self.value_network.spec)
+        self.target_value_network_params.to_module(target_actor)
+
+    def load_target_state_dict(self, state: dict) -> None:
+        self.target_value_network_params.load_state_dict(state)
+        self.bind_target()
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        keys = self.tensor_keys
+        nxt = tensordict.get("next")
+        action = tensordict.get(keys.action)
+        pred = self.nets.online(tensordict.get("observation")).gather(-1, action.unsqueeze(-1)).squeeze(-1)
+        with torch.no_grad():
+            next_obs = nxt.get("observation")
+            q_next = self.nets.target(next_obs)
+            chooser = self.nets.online(next_obs) if self.double_dqn else q_next
+            best = q_next.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
+            not_terminated = (~nxt.get(keys.terminated).squeeze(-1)).to(best.dtype)
+            target = nxt.get(keys.reward).squeeze(-1) + self.gamma * not_terminated * best
+            tensordict.set(keys.priority, (pred - target).pow(2).unsqueeze(-1), inplace=True)
+        loss = distance_loss(pred, target, self.loss_function)
+        weights = tensordict.get(keys.priority_weight, None)
+        if weights is not None:
+            weights = weights.reshape(loss.shape)
+            loss = (loss * weights).sum() / weights.sum() if self.reduction == "mean" else (loss * weights).sum()
+        else:
+            loss = loss.mean() if self.reduction == "mean" else loss.sum()
+        return TensorDict(loss=loss)
+
+
+def make_loss(agent: Any, actor: QValueActor, qnet: nn.Module | None = None) -> tuple[DQNLoss, HardUpdate]:
     """``DQNLoss`` (Double DQN per ``agent.double``) and a ``HardUpdate`` that copies the
     evaluation net into the target net after every ``agent.target_update_interval`` learning
-    steps (torchrl 0.15 copies on calls K, 2K, ...; ``tests/test_agents.py`` checks it)."""
+    steps (torchrl 0.15 copies on calls K, 2K, ...; ``tests/test_agents.py`` checks it).
+
+    With ``qnet`` (the module inside ``actor``) the loss is a :class:`PlainDQNLoss` (the fast path
+    the training loop uses); without it, TorchRL's ``DQNLoss`` itself. Settings are checked once,
+    in :mod:`hopper_rl.train.inputs` (before torch is imported)."""
     gamma = float(agent.gamma)
-    if not 0 < gamma <= 1:
-        raise HopperError(f"agent.gamma must be in (0, 1], got {gamma}")
     interval = int(agent.target_update_interval)
-    if interval < 1:
-        raise HopperError(f"agent.target_update_interval must be >= 1, got {interval}")
     reduction = str(agent.get("loss_reduction", "mean"))
-    if reduction not in ("mean", "sum"):
-        raise HopperError(f"agent.loss_reduction must be 'mean' or 'sum', got {reduction!r}")
-    loss = DQNLoss(actor, loss_function=str(agent.loss), delay_value=True, double_dqn=bool(agent.double),
-                   reduction=reduction)
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
-    return loss, HardUpdate(loss, value_network_update_interval=interval)
+    kwargs = {"loss_function": str(agent.loss), "double_dqn": bool(agent.double), "reduction": reduction}
+    if qnet is None:
+        loss = DQNLoss(actor, delay_value=True, **kwargs)
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+        return loss, HardUpdate(loss, value_network_update_interval=interval)
+    plain = PlainDQNLoss(actor, qnet, gamma, **kwargs)
+    updater = HardUpdate(plain, value_network_update_interval=interval)
+    plain.bind_target()
+    return plain, updater
 
 
 def make_optimizer(agent: Any, loss: DQNLoss) -> torch.optim.Optimizer:
-    lr = float(agent.lr)
-    if not lr > 0:
-        raise HopperError(f"agent.lr must be positive, got {lr}")
-    if agent.optimizer not in OPTIMIZERS:
+    if agent.optimizer not in OPTIMIZERS:  # the one check a direct caller (tests, benchmarks) can hit
         raise HopperError(f"agent.optimizer must be one of {sorted(OPTIMIZERS)}, got {agent.optimizer!r}")
-    return OPTIMIZERS[agent.optimizer](loss.parameters(), lr=lr)
+    return OPTIMIZERS[agent.optimizer](loss.parameters(), lr=float(agent.lr))
 
 
 class TargetValues:

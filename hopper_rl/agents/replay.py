@@ -18,18 +18,22 @@ from hopper_rl.errors import HopperError
 PRIORITY_KEY = "td_error"
 
 
+def replay_keys(reward_key: str = "reward", with_cell: bool = False) -> list:
+    """The keys a transition needs for learning: the collector writes ~15 per frame (actor values,
+    trajectory ids, flags of both steps), and storing and sampling all of them cost a third of the
+    replay's time per frame. ``cell`` only for the duplicate weights of a Q table."""
+    keys: list = ["observation", "action", ("next", "observation"), ("next", reward_key),
+                  ("next", "terminated"), ("next", "done")]
+    return keys + ["cell"] if with_cell else keys
+
+
 def make_replay(replay: Any, batch_size: int, seed: int | None = None) -> TensorDictReplayBuffer:
-    size = int(replay.size)
-    if size < 1:
-        raise HopperError(f"replay.size must be >= 1, got {size}")
-    if batch_size < 1 or batch_size > size:
-        raise HopperError(f"agent.batch_size must be in 1..replay.size ({size}), got {batch_size}")
-    storage = LazyTensorStorage(size)
+    """Settings are checked once, in :mod:`hopper_rl.train.inputs`; an unknown ``kind`` is still
+    refused here, so a direct caller never gets a uniform memory by accident."""
+    storage = LazyTensorStorage(int(replay.size))
     if replay.kind == "uniform":
         buffer = TensorDictReplayBuffer(storage=storage, batch_size=batch_size)
     elif replay.kind == "prioritized":
-        if not 0 <= float(replay.alpha) <= 1 or float(replay.beta) < 0:
-            raise HopperError("replay.alpha must be in [0, 1] and replay.beta >= 0")
         sampling = replay.get("sampling", "independent")
         if sampling == "independent":  # TorchRL's: B independent draws on the total priority
             buffer = TensorDictPrioritizedReplayBuffer(

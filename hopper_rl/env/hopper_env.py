@@ -130,7 +130,11 @@ class HopperEnv(EnvBase):
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is None:
+        restore = kwargs.get("restore")  # {"state", "steps"}: a resumed run puts its rovers back
+        if restore is not None:
+            self.state = restore["state"].clone()
+            self.steps.copy_(restore["steps"])
+        elif mask is None:
             self.state = self._draw_starts(self.batch_size[0])
             self.steps.zero_()
         else:

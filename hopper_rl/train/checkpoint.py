@@ -86,17 +86,17 @@ def load_checkpoint(path: str | Path) -> dict:
 def replay_state(buffer: TensorDictReplayBuffer) -> dict:
     """The replay memory's contents and its sampler/writer/RNG state, in one picklable dict.
 
-    TorchRL's ``state_dict()`` would save the whole preallocated storage (``replay.size`` rows,
-    e.g. 500 000 for agent=fast, however few are filled) and ``dumps()`` writes a directory, which
-    cannot be replaced atomically with the rest of the checkpoint. Only the filled rows are kept
-    here; the sampler's state (the sum and min trees of prioritized replay, its max priority) and
-    the writer's cursor come from their own ``state_dict()``."""
+    TorchRL's ``state_dict()`` also holds the whole preallocated storage (``replay.size`` rows,
+    e.g. 500 000 for agent=fast, however few are filled), and ``dumps()`` writes a directory, which
+    cannot be replaced atomically with the rest of the checkpoint. So only the filled rows are kept,
+    beside the sampler's state (the sum and min trees of prioritized replay, its max priority), the
+    writer's cursor and the sampling generator, all from the buffer's public ``state_dict()``."""
     n = len(buffer)
-    contents = buffer.storage[:n].clone() if n else None
-    rng = buffer._rng  # TorchRL keeps the generator given to set_rng() here, and has no getter
-    return {"len": n, "contents": contents, "writer": buffer._writer.state_dict(),
-            "sampler": buffer._sampler.state_dict(),
-            "rng": None if rng is None else rng.get_state().clone()}
+    state = buffer.state_dict()
+    rng = state.get("_rng")  # (generator state, device), or None: the key TorchRL's state_dict uses
+    return {"len": n, "contents": buffer.storage[:n].clone() if n else None,
+            "writer": buffer.writer.state_dict(), "sampler": buffer.sampler.state_dict(),
+            "rng": None if rng is None else rng[0]}
 
 
 def load_replay(buffer: TensorDictReplayBuffer, state: dict) -> None:
@@ -108,8 +108,8 @@ def load_replay(buffer: TensorDictReplayBuffer, state: dict) -> None:
         # extend() on an empty buffer writes rows 0..n-1, where they were; the writer's cursor and
         # the sampler's priorities are then set back to the saved ones.
         buffer.extend(contents)
-    buffer._writer.load_state_dict(state["writer"])
-    buffer._sampler.load_state_dict(state["sampler"])
+    buffer.writer.load_state_dict(state["writer"])
+    buffer.sampler.load_state_dict(state["sampler"])
     if state["rng"] is not None:
         rng = torch.Generator()
         rng.set_state(state["rng"])

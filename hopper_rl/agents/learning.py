@@ -1,0 +1,64 @@
+"""What the agent learns from besides the environment's reward: the learning reward (a collector
+``postproc``) and the duplicate weights of a Q table's minibatch (agent=fast)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+
+from hopper_rl.env.hopper_env import HopperEnv
+from hopper_rl.env.rules import Rewards, transition_table
+
+LEARNING_REWARD_KEY = ("next", "learning_reward")
+
+
+def learning_reward_postproc(env: HopperEnv, agent: Any) -> tuple[Callable | None, str]:
+    """The reward the agent learns from, as a collector ``postproc``, and its key.
+
+    ``agent.learning_reward`` (null for the paper's agents) turns each move's environment reward
+    ``r`` into ``move_scale * r - step_cost``, and sets its own goal and hazard rewards. With γ = 1
+    and goal 0 the value of a cell is minus its cost to go, the min-energy objective; the step cost
+    breaks energy ties towards fewer steps and makes wandering worse than any route. It is a table
+    lookup by (cell, action), written beside the environment's reward so metrics keep the latter.
+    (TorchRL's ``RewardScaling`` is affine in the whole reward, goal bonus included, so it cannot
+    express this.) Its settings are checked in :mod:`hopper_rl.train.inputs`.
+    """
+    spec = agent.get("learning_reward")
+    if not spec:
+        return None, "reward"
+    scale, cost = float(spec.move_scale), float(spec.step_cost)
+    r = env.rewards
+    learning = Rewards(walk=scale * r.walk - cost, roll=scale * r.roll - cost, hop=scale * r.hop - cost,
+                       goal=float(spec.goal), hazard=float(spec.hazard))
+    t = env.terrain
+    # terrain=body's optional gravity scales the learning move rewards too (step cost included)
+    table = torch.as_tensor(transition_table(t.levels, t.goal, learning, env.off_map, cost_scale=t.cost_scale).reward,
+                            dtype=torch.float32)
+    width = t.width
+
+    def postproc(batch: TensorDictBase) -> TensorDictBase:
+        cell = batch.get("cell")
+        state = cell[..., 1] * width + cell[..., 0]
+        batch.set(LEARNING_REWARD_KEY, table[state, batch.get("action")].unsqueeze(-1))
+        return batch
+
+    return postproc, "learning_reward"
+
+
+def weight_duplicates(sample: TensorDictBase, width: int) -> None:
+    """Weight each transition by 1 / (copies of its (cell, action) in the minibatch).
+
+    With a Q table and a summed loss, k copies of one entry would move it k times as far; these
+    weights make every entry move by the mean of its targets, so one learning rate is stable on
+    any map size. They go in through DQNLoss's own sample-weight key (multiplying any PER
+    importance weights)."""
+    cell, action = sample.get("cell"), sample.get("action")
+    key = (cell[..., 1] * width + cell[..., 0]) * 4 + action
+    _, inverse, counts = torch.unique(key, return_inverse=True, return_counts=True)
+    weight = 1.0 / counts[inverse].float()
+    if "priority_weight" in sample.keys():
+        weight = weight * sample.get("priority_weight")
+    sample.set("priority_weight", weight)
