@@ -69,19 +69,37 @@ class BatchedQNet(nn.Module):
             raise HopperError(f"hydra/launcher=vectorized supports MLP and dueling Q networks, "
                               f"not {type(first).__name__}")
         self.act = ACTIVATIONS[activation]()
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
+        pieces: list[torch.Tensor] = []
         for i in range(len(hidden[0])):
-            self.weights.append(nn.Parameter(torch.stack([h[i][1].weight.detach().T for h in hidden]).contiguous()))
-            self.biases.append(nn.Parameter(torch.stack([h[i][1].bias.detach()[None] for h in hidden]).contiguous()))
-        head_w = [torch.cat([m.weight.detach().T for _, m in a + v], dim=1) for a, v in heads]
-        head_b = [torch.cat([m.bias.detach() for _, m in a + v])[None] for a, v in heads]
-        self.weights.append(nn.Parameter(torch.stack(head_w).contiguous()))
-        self.biases.append(nn.Parameter(torch.stack(head_b).contiguous()))
+            pieces.append(torch.stack([h[i][1].weight.detach().T for h in hidden]))
+            pieces.append(torch.stack([h[i][1].bias.detach()[None] for h in hidden]))
+        pieces.append(torch.stack([torch.cat([m.weight.detach().T for _, m in a + v], dim=1) for a, v in heads]))
+        pieces.append(torch.stack([torch.cat([m.bias.detach() for _, m in a + v])[None] for a, v in heads]))
+        self.shapes = [p.shape for p in pieces]
         self.num_agents = len(nets)
-        # ParameterList indexing costs ~10 us a call; a tuple of the same Parameter objects is
-        # read once per layer per forward (deepcopy keeps it pointing at the copy's parameters)
-        self.layers = tuple(zip(self.weights, self.biases, strict=True))
+        # One flat parameter, with the layers' weights as leaf views into it and their gradients as
+        # views into its gradient (autograd accumulates into an existing .grad in place): the
+        # optimiser then updates one tensor, ~5 ops instead of ~5 per layer tensor (measured: the
+        # K = 16 update's optimiser step went from ~300 to ~60 us of CPU).
+        self.flat = nn.Parameter(torch.cat([p.reshape(-1) for p in pieces]))
+        self.flat.grad = torch.zeros_like(self.flat)
+        weights = [w.requires_grad_() for w in self.split(self.flat.detach())]
+        for w, g in zip(weights, self.split(self.flat.grad), strict=True):
+            w.grad = g
+        self.layers = tuple(zip(weights[0::2], weights[1::2], strict=True))
+
+    def split(self, flat: torch.Tensor) -> list[torch.Tensor]:
+        """Views of a flat tensor laid out like :attr:`flat` (weights, gradients, optimiser state):
+        ``[K, in, out]`` weights and ``[K, 1, out]`` biases, layer by layer."""
+        out, at = [], 0
+        for shape in self.shapes:
+            n = shape.numel()
+            out.append(flat[at: at + n].view(shape))
+            at += n
+        return out
+
+    def zero_grad_(self) -> None:
+        self.flat.grad.zero_()  # in place: the layers' .grad are views of it
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h = x
@@ -93,56 +111,59 @@ class BatchedQNet(nn.Module):
         advantage, value = out[..., :-1], out[..., -1:]
         return value + advantage - advantage.mean(dim=-1, keepdim=True)  # DuelingMlpDQNet's combination
 
-    def tensors_of(self, k: int, tensors: list[torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
-        """Agent k's slices of ``tensors`` (default: the parameters; or e.g. optimiser state laid
-        out like them) under the single network's ``state_dict`` keys."""
-        tensors = list(self.parameters()) if tensors is None else tensors
-        n = len(self.weights)
-        ws, bs = tensors[:n], tensors[n:]
+    def tensors_of(self, k: int, flat: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Agent k's slices of ``flat`` (default: the weights; or e.g. optimiser state laid out
+        like them) under the single network's ``state_dict`` keys."""
+        parts = self.split(self.flat.detach() if flat is None else flat)
+        ws, bs = parts[0::2], parts[1::2]
         out: dict[str, torch.Tensor] = {}
         for name, w, b in zip(self.keys[0], ws[:-1], bs[:-1], strict=True):
             out[f"{name}.weight"], out[f"{name}.bias"] = w[k].T.clone(), b[k, 0].clone()
+        w, b = ws[-1][k], bs[-1][k, 0]
         if self.dueling:
-            w, b = ws[-1][k], bs[-1][k, 0]
             out["advantage.0.weight"], out["advantage.0.bias"] = w[:, :-1].T.clone(), b[:-1].clone()
             out["value.0.weight"], out["value.0.bias"] = w[:, -1:].T.clone(), b[-1:].clone()
         else:
-            out[f"{self.keys[1][0]}.weight"], out[f"{self.keys[1][0]}.bias"] = ws[-1][k].T.clone(), bs[-1][k, 0].clone()
+            out[f"{self.keys[1][0]}.weight"], out[f"{self.keys[1][0]}.bias"] = w.T.clone(), b.clone()
         return out
 
     def state_dict_of(self, k: int) -> dict[str, torch.Tensor]:
         """Agent k's network as the single network's ``state_dict`` (loads into ``make_qnet``)."""
-        with torch.no_grad():
-            return self.tensors_of(k)
+        return self.tensors_of(k)
 
 
 class BatchedReplay:
     """K replay memories of ``capacity`` transitions each, one row per agent, written in lockstep
     (every agent stores one transition per frame, so one write cursor serves all).
 
-    Stored per transition: the flat cell (observations are looked up in the observation table,
-    8 floats fewer per entry), action, reward, next cell and termination. ``sampler`` is a
+    A transition is one row of ``2 * obs_dim + 3`` floats: observation, action, reward, next
+    observation, terminated; a minibatch for all K agents is then one gather (separate tensors per
+    field cost one gather each, plus observation look-ups). ``sampler`` is a
     :class:`BatchedPrioritizedSampler` or ``None`` (uniform), so :func:`hopper_rl.agents.anneal_beta`
     works on this object as on a TorchRL buffer."""
 
-    FIELDS = {"state": torch.int64, "action": torch.int64, "reward": torch.float32, "next_state": torch.int64,
-              "terminated": torch.bool}
-
-    def __init__(self, num_agents: int, capacity: int, batch_size: int,
+    def __init__(self, num_agents: int, capacity: int, obs_dim: int, batch_size: int,
                  sampler: BatchedPrioritizedSampler | None = None) -> None:
         self.capacity, self.batch_size, self.sampler = int(capacity), int(batch_size), sampler
-        self.data = {k: torch.zeros(num_agents, self.capacity, dtype=t) for k, t in self.FIELDS.items()}
+        self.obs_dim = d = int(obs_dim)
+        self.width = 2 * d + 3
+        self.data = torch.zeros(num_agents, self.capacity, self.width)
         self.cursor = 0
         self.size = 0
 
     def __len__(self) -> int:
         return self.size
 
-    def extend(self, **values: torch.Tensor) -> int:
-        """Store one transition per agent (``values``: ``[K]`` tensors); returns the slot."""
-        slot = self.cursor
-        for key, value in values.items():
-            self.data[key][:, slot] = value
+    def extend(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor, next_obs: torch.Tensor,
+               terminated: torch.Tensor) -> int:
+        """Store one transition per agent (``obs``/``next_obs`` ``[K, D]``, the rest ``[K]``); returns the slot."""
+        slot, d = self.cursor, self.obs_dim
+        row = self.data[:, slot]
+        row[:, :d] = obs
+        row[:, d] = action
+        row[:, d + 1] = reward
+        row[:, d + 2: 2 * d + 2] = next_obs
+        row[:, -1] = terminated
         self.cursor = (slot + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         if self.sampler is not None:
@@ -158,7 +179,11 @@ class BatchedReplay:
         else:
             index, info = self.sampler.sample_from_uniform(uniform, self.size)
             weight = info["priority_weight"]
-        return index, {k: v.gather(1, index) for k, v in self.data.items()}, weight
+        rows = self.data.gather(1, index.unsqueeze(-1).expand(-1, -1, self.width))
+        d = self.obs_dim
+        batch = {"obs": rows[..., :d], "action": rows[..., d].long(), "reward": rows[..., d + 1],
+                 "next_obs": rows[..., d + 2: 2 * d + 2], "terminated": rows[..., -1] > 0.5}
+        return index, batch, weight
 
 
 class BatchedPrioritizedSampler(Sampler):
@@ -178,7 +203,7 @@ class BatchedPrioritizedSampler(Sampler):
     TorchRL steps back over zero-priority leaves."""
 
     def __init__(self, num_agents: int, capacity: int, alpha: float, beta: float, eps: float = 1e-8,
-                 block: int = 128, generators: list[torch.Generator] | None = None) -> None:
+                 block: int = 32, generators: list[torch.Generator] | None = None) -> None:
         if alpha < 0 or beta < 0:
             raise HopperError(f"replay.alpha and replay.beta must be >= 0, got {alpha}, {beta}")
         self.num_agents, self.capacity = int(num_agents), int(capacity)
@@ -191,10 +216,10 @@ class BatchedPrioritizedSampler(Sampler):
     # -- state ---------------------------------------------------------------------------------
     def _empty(self) -> None:
         k = self.num_agents
-        self.priority = torch.zeros(k, self.blocks * self.block, dtype=torch.float32)
+        self.priority = torch.zeros(k, self.blocks * self.block, dtype=torch.float64)
         self.block_sum = torch.zeros(k, self.blocks, dtype=torch.float64)
-        self.block_min = torch.full((k, self.blocks), torch.inf, dtype=torch.float32)
-        self.max_priority = torch.ones(k)  # raw; TorchRL's default before any update
+        self.block_min = torch.full((k, self.blocks), torch.inf, dtype=torch.float64)
+        self.max_priority = torch.ones(k, dtype=torch.float64)  # raw; TorchRL's default before any update
         self.rows = torch.arange(k)
 
     def state_dict(self) -> dict[str, Any]:
@@ -228,7 +253,7 @@ class BatchedPrioritizedSampler(Sampler):
         rows = self._blocks_of(blk)
         written = torch.where(rows > 0, rows, torch.inf)  # unwritten (zero) entries are no minimum
         # duplicate blocks in a row get the same value, so the scatter order does not matter
-        self.block_sum.scatter_(1, blk, rows.sum(-1, dtype=torch.float64))
+        self.block_sum.scatter_(1, blk, rows.sum(-1))
         self.block_min.scatter_(1, blk, written.min(-1).values)
 
     def extend(self, index: int) -> None:
@@ -236,13 +261,13 @@ class BatchedPrioritizedSampler(Sampler):
         self.priority[:, index] = (self.default_priority + self.eps).pow(self.alpha)
         b = index // self.block
         rows = self.priority[:, b * self.block: (b + 1) * self.block]
-        self.block_sum[:, b] = rows.sum(-1, dtype=torch.float64)
+        self.block_sum[:, b] = rows.sum(-1)
         self.block_min[:, b] = torch.where(rows > 0, rows, torch.inf).min(-1).values
 
     @torch.no_grad()
     def update_priority(self, index: torch.Tensor, priority: torch.Tensor, *, storage: Any = None) -> None:
         """Set raw priorities ``priority [K, n]`` at ``index [K, n]`` (agent k's row only)."""
-        priority = priority.detach().to(torch.float32)
+        priority = priority.detach().to(torch.float64)
         self.max_priority = torch.maximum(self.max_priority, priority.max(dim=1).values)
         self.priority.scatter_(1, index, (priority + self.eps).pow(self.alpha))
         self._refresh(index)
@@ -254,15 +279,15 @@ class BatchedPrioritizedSampler(Sampler):
         if size <= 0:
             raise RuntimeError("cannot sample from an empty replay memory")
         cum_blocks = self.block_sum.cumsum(1)
-        mass = uniform.to(torch.float64) * cum_blocks[:, -1:]
+        mass = uniform * cum_blocks[:, -1:]  # float64: uniform is promoted
         blk = torch.searchsorted(cum_blocks, mass, right=True).clamp_(max=self.blocks - 1)
         rest = mass - (cum_blocks.gather(1, blk) - self.block_sum.gather(1, blk))
-        within = self._blocks_of(blk).cumsum(-1, dtype=torch.float64)  # [K, B, block]
+        within = self._blocks_of(blk).cumsum(-1)  # [K, B, block]
         pos = torch.searchsorted(within, rest.unsqueeze(-1), right=True).squeeze(-1).clamp_(max=self.block - 1)
         index = (blk * self.block + pos).clamp_(max=size - 1)
         stored = self.priority.gather(1, index)
         p_min = self.block_min.min(dim=1, keepdim=True).values
-        return index, {"priority_weight": (stored / p_min).pow(-self.beta)}
+        return index, {"priority_weight": (stored / p_min).pow(-self.beta).float()}
 
     def sample(self, storage: Any, batch_size: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """The ``Sampler`` interface: ``batch_size`` draws per agent from its own generator

@@ -38,7 +38,6 @@ gives the same results (same seeds, same draws).
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import os
@@ -220,8 +219,8 @@ class Learners:
                 nets.append(make_qnet(j.cfg.agent, obs_dim, j.inputs.terrain.levels.size))
         k = len(jobs)
         self.net = BatchedQNet(nets, str(a.activation))
-        self.target = copy.deepcopy(self.net).requires_grad_(False)
-        self.optim = OPTIMIZERS[str(a.optimizer)](self.net.parameters(), lr=float(a.lr))
+        self.target = BatchedQNet(nets, str(a.activation)).requires_grad_(False)
+        self.optim = OPTIMIZERS[str(a.optimizer)]([self.net.flat], lr=float(a.lr))
         self.double, self.gamma = bool(a.double), float(a.gamma)
         self.mean = str(a.get("loss_reduction", "mean")) == "mean"
         self.batch_size, self.interval = int(a.batch_size), int(a.target_update_interval)
@@ -230,7 +229,7 @@ class Learners:
         sampler = None
         if r.kind == "prioritized":
             sampler = BatchedPrioritizedSampler(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
-        self.replay = BatchedReplay(k, int(r.size), self.batch_size, sampler)
+        self.replay = BatchedReplay(k, int(r.size), obs_dim, self.batch_size, sampler)
         self.eps_init = torch.tensor(float(a.eps_init), dtype=torch.float32)
         self.eps_end = torch.tensor(float(a.eps_end), dtype=torch.float32)
         self.eps_delta = (self.eps_init - self.eps_end) / int(a.eps_anneal_steps)  # as EGreedyModule.step
@@ -252,23 +251,24 @@ class Learners:
         best = q_target.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
         return reward + self.gamma * (~terminated).float() * best
 
-    def learn(self, obs_table: torch.Tensor, uniform: torch.Tensor, new: tuple | None) -> torch.Tensor | None:
+    def learn(self, uniform: torch.Tensor, new: tuple | None) -> torch.Tensor | None:
         """One update of every agent from its own minibatch (``uniform [K, B]``); with ``new`` =
         ``(reward, next_obs, terminated)`` of the frame just collected, also returns its TD target
         under the pre-update networks (the accumulated Qtarget), from the same forward pass."""
         b = self.batch_size
         index, batch, weight = self.replay.sample(uniform)
-        s, s2 = obs_table[batch["state"]], obs_table[batch["next_state"]]
-        extra = [] if new is None else [new[1].unsqueeze(1)]
-        q = self.net(torch.cat([s, s2, *extra], 1))
-        q_next = q[:, b:].detach()
-        reward = batch["reward"] if new is None else torch.cat([batch["reward"], new[0][:, None]], 1)
-        terminated = batch["terminated"] if new is None else torch.cat([batch["terminated"], new[2][:, None]], 1)
-        y = self.td_target(reward, torch.cat([s2, *extra], 1), terminated, q_next)
+        s, s2 = batch["obs"], batch["next_obs"]
+        reward, terminated, nexts = batch["reward"], batch["terminated"], s2
+        if new is not None:  # the frame just collected rides along in the no-grad passes
+            reward = torch.cat([reward, new[0][:, None]], 1)
+            terminated = torch.cat([terminated, new[2][:, None]], 1)
+            nexts = torch.cat([s2, new[1].unsqueeze(1)], 1)
+        q = self.net(s)
+        y = self.td_target(reward, nexts, terminated)
         td = q[:, :b].gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1) - y[:, :b]
         per_item = td.pow(2) if weight is None else td.pow(2) * weight
         loss = per_item.mean(1) if self.mean else per_item.sum(1)
-        self.optim.zero_grad(set_to_none=True)
+        self.net.zero_grad_()
         loss.sum().backward()  # a sum: each agent's gradient is its own loss's
         self.optim.step()
         if self.replay.sampler is not None:
@@ -277,25 +277,22 @@ class Learners:
         self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
         if self.updates % self.interval == 0:
             with torch.no_grad():
-                for t, p in zip(self.target.parameters(), self.net.parameters(), strict=True):
-                    t.copy_(p)
+                self.target.flat.copy_(self.net.flat)
         self.loss_sum += loss.detach().double()
         return None if new is None else y[:, b]
 
     def optimizer_state_of(self, k: int) -> dict:
-        """Agent k's slice of the optimiser state, in ``torch.optim``'s format for its own network."""
-        params = list(self.net.parameters())
-        keys = list(self.net.state_dict_of(k))
+        """Agent k's slice of the optimiser state, in ``torch.optim``'s format for its own network
+        (parameters in ``state_dict`` order)."""
         state = self.optim.state_dict()
-        per_param: dict[str, list] = {}
-        for name in ("square_avg", "exp_avg", "exp_avg_sq", "momentum_buffer"):
-            if all(name in state["state"].get(i, {}) for i in range(len(params))):
-                per_param[name] = [state["state"][i][name] for i in range(len(params))]
-        sliced = {name: self.net.tensors_of(k, tensors) for name, tensors in per_param.items()}
-        step = state["state"].get(0, {}).get("step")
-        out = {i: {**({"step": step.clone()} if step is not None else {}),
-                   **{name: sliced[name][key] for name in sliced}} for i, key in enumerate(keys)}
-        return {"state": out, "param_groups": [{**g, "params": list(range(len(keys)))} for g in state["param_groups"]]}
+        flat_state = state["state"].get(0, {})
+        sliced = {name: self.net.tensors_of(k, t) for name, t in flat_state.items()
+                  if isinstance(t, torch.Tensor) and t.shape == self.net.flat.shape}
+        keys = list(self.net.state_dict_of(k))
+        per_param = {i: {**{n: v.clone() for n, v in flat_state.items() if n not in sliced},
+                         **{n: sliced[n][key] for n in sliced}} for i, key in enumerate(keys)}
+        return {"state": per_param, "param_groups": [{**g, "params": list(range(len(keys)))}
+                                                     for g in state["param_groups"]]}
 
 
 @dataclass
@@ -411,7 +408,8 @@ class _GroupRun:
             obs = rv.obs[rv.state]
             action = ln.act(obs, u[:, 0], u[:, 1])
             nxt, reward, term, goal, done = rv.step(action)
-            ln.replay.extend(state=rv.state, action=action, reward=reward, next_state=nxt, terminated=term)
+            next_obs = rv.obs[nxt]
+            ln.replay.extend(obs, action, reward, next_obs, term)
             self.frames += 1
             y = None
             if len(ln.replay) >= ln.learning_starts and ln.updates_per_frame:
@@ -419,11 +417,11 @@ class _GroupRun:
                 if ln.replay.sampler is not None:
                     anneal_beta(ln.replay, self.cfg.replay, self.frames, self.total)
                 for i in range(ln.updates_per_frame):
-                    new = (reward, rv.obs[nxt], term) if i == 0 else None
-                    out = ln.learn(rv.obs, u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], new)
+                    new = (reward, next_obs, term) if i == 0 else None
+                    out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], new)
                     y = out if i == 0 else y
             if y is None:
-                y = ln.td_target(reward[:, None], rv.obs[nxt].unsqueeze(1), term[:, None]).squeeze(1)
+                y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), term[:, None]).squeeze(1)
             self.track(reward, y, nxt, term & goal, done)
             rv.state = torch.where(done, rv.draw_start(u[:, 2]), nxt)
             rv.steps = torch.where(done, 0, rv.steps)
