@@ -533,12 +533,29 @@ CLI_RUN = ["agent=dqn", "replay=uniform", *TINY, "env.num_envs=8", "env.start_mo
            f"collector.total_frames={CLI_TOTAL}", "eval.every_frames=400"]
 
 
-def _start(run_dir: Path, *extra: str) -> tuple[subprocess.Popen, Path]:
+GATED_RUN = ROOT / "tests" / "gated_run.py"
+
+
+def _gate_env(gate: Path, file: str, rows: int, after_checkpoint: bool = False) -> dict[str, str]:
+    """Environment for tests/gated_run.py: hold the run once ``file`` has ``rows`` rows, so a
+    signal always arrives while it runs (a short run could otherwise finish first)."""
+    gate.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "HOPPER_GATE_DIR": str(gate), "HOPPER_GATE_FILE": file, "HOPPER_GATE_ROWS": str(rows)}
+    if after_checkpoint:
+        env["HOPPER_GATE_AFTER_CHECKPOINT"] = "1"
+    return env
+
+
+def _start(run_dir: Path, *extra: str, env: dict[str, str]) -> tuple[subprocess.Popen, Path]:
     err = run_dir.parent / f"{run_dir.name}.stderr"
     with err.open("w") as f:
-        proc = subprocess.Popen([sys.executable, "-m", "hopper_rl.run", *CLI_RUN, *extra, f"hydra.run.dir={run_dir}",
-                                 "progress=false"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=f)
+        proc = subprocess.Popen([sys.executable, str(GATED_RUN), *CLI_RUN, *extra, f"hydra.run.dir={run_dir}",
+                                 "progress=false"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=f, env=env)
     return proc, err
+
+
+def _held(gate: Path, proc: subprocess.Popen) -> None:
+    _wait_for(lambda: (gate / "ready").exists(), proc)
 
 
 def _wait_for(predicate, proc: subprocess.Popen, timeout: float = 120.0) -> None:
@@ -570,10 +587,11 @@ def _check_consistent(run_dir: Path, summary: dict, total: int, evals_every: int
 @pytest.mark.parametrize("signum", [signal.SIGTERM, pytest.param(signal.SIGINT, marks=pytest.mark.slow)],
                          ids=["SIGTERM", "SIGINT"])
 def test_cli_interrupt_then_resume(tmp_path, signum):
-    run_dir = tmp_path / "run"
-    proc, err = _start(run_dir)
-    _wait_for(lambda: _rows(run_dir / "episodes.csv") >= 2, proc)
+    run_dir, gate = tmp_path / "run", tmp_path / "gate"
+    proc, err = _start(run_dir, env=_gate_env(gate, "run/episodes.csv", 2))
+    _held(gate, proc)  # the run waits after its first 2 episode rows: the signal cannot come too late
     proc.send_signal(signum)
+    (gate / "go").touch()
     assert proc.wait(timeout=120) == 128 + signum
     stderr = err.read_text()
     assert "Traceback" not in stderr and stderr.strip().splitlines()[-1].startswith("interrupted: interrupted by")
@@ -603,14 +621,12 @@ def test_cli_interrupt_then_resume(tmp_path, signum):
 
 @pytest.mark.slow
 def test_cli_hard_kill_then_resume(tmp_path):
-    run_dir = tmp_path / "run"
-    proc, _ = _start(run_dir, "checkpoint.every_frames=800")
-
-    def past_a_checkpoint() -> bool:
-        p = run_dir / "checkpoint.pt"
-        return p.exists() and _rows(run_dir / "episodes.csv") > load_checkpoint(p)["episodes"] + 5
-
-    _wait_for(past_a_checkpoint, proc)
+    run_dir, gate = tmp_path / "run", tmp_path / "gate"
+    # held once 6 episode rows were logged after the first periodic checkpoint appeared
+    proc, _ = _start(run_dir, "checkpoint.every_frames=800",
+                     env=_gate_env(gate, "run/episodes.csv", 6, after_checkpoint=True))
+    _held(gate, proc)
+    assert _rows(run_dir / "episodes.csv") > load_checkpoint(run_dir / "checkpoint.pt")["episodes"] + 5
     proc.kill()
     proc.wait(timeout=60)
     r = run_module("hopper_rl.run", *CLI_RUN, "checkpoint.every_frames=800", f"hydra.run.dir={run_dir}", "resume=true",
@@ -653,11 +669,13 @@ def test_sweep_interrupted_then_resumed(tmp_path):
     sweep = tmp_path / "sweep"
     args = ["-m", *TINY, "agent=dqn", "replay=uniform", "collector.total_frames=600", "seed=0,1,2", "progress=false",
             f"hydra.sweep.dir={sweep}"]
+    gate = tmp_path / "gate"
     with (tmp_path / "stderr").open("w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "hopper_rl.run", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
-                                stderr=err)
-    _wait_for(lambda: _rows(sweep / "1" / "episodes.csv") >= 2, proc)
+        proc = subprocess.Popen([sys.executable, str(GATED_RUN), *args], cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=err, env=_gate_env(gate, "sweep/1/episodes.csv", 2))
+    _held(gate, proc)  # job 1 waits after 2 episode rows
     proc.send_signal(signal.SIGTERM)
+    (gate / "go").touch()
     assert proc.wait(timeout=120) == 143  # the interruption ends the sweep: job 2 never starts
     assert (sweep / "0" / "summary.json").exists() and not (sweep / "2").exists()
     assert f"hydra.sweep.dir={sweep} resume=true" in (tmp_path / "stderr").read_text()
