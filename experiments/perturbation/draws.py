@@ -144,7 +144,8 @@ def write(out_dir: Path, draws: int) -> str:
         "",
         "Columns: *touching* = at least one perturbed cell on the unperturbed min-energy route; *still "
         "feasible* = that route has no hazard on the perturbed map; *still min-energy* = it costs the perturbed "
-        "map's optimum; *cost changed* = the optimum's energy differs from 0.40; *path changed* = the optimum "
+        f"map's optimum; *cost changed* = the optimum's energy differs from {base['energy']:.2f}; "
+        "*path changed* = the optimum "
         "(Dijkstra, ties to fewest steps, then action order) is another cell sequence, possibly an equally cheap "
         "one. Discounted: the γ = 0.9 optimum's value at the start and its greedy path. The paper's statement "
         "(1–2 % left the converged route untouched, 3–4 % changed it) is about one draw per level; the table "
