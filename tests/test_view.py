@@ -135,3 +135,41 @@ def test_bad_input_is_one_line(tmp_path, sweep):
     r = run_module("analysis.view", str(only_failed))
     assert r.returncode == 2 and "error: no finished job under" in r.stderr
     assert not (only_failed / "sweep.rrd").exists()
+
+
+def whole_run_axes(path: Path) -> tuple[int, list]:
+    """(time-series views, their TimeAxis view ranges) in the newest blueprint stored in ``path``."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    store = reader.blueprints()[-1]
+    views, ranges = 0, []
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if any(n.endswith(":class_identifier") for n in names):
+            col = next(n for n in names if n.endswith(":class_identifier"))
+            views += sum(v == ["TimeSeries"] or v == "TimeSeries" for v in batch.column(col).to_pylist())
+        if "TimeAxis:view_range" in names:
+            ranges += batch.column("TimeAxis:view_range").to_pylist()
+    return views, ranges
+
+
+def test_time_series_views_show_the_whole_run(tmp_path, viewed):
+    # Without an explicit range the viewer opened plots on a trailing window of ~1000 episodes.
+    # An infinite..infinite boundary pair reads back as {start: None, end: None}; an unset axis
+    # has no TimeAxis row at all.
+    from helpers import compose_cfg
+
+    from hopper_rl.record.rerun_recorder import RerunRecorder
+    from hopper_rl.terrain import make_terrain
+
+    rec = RerunRecorder(tmp_path / "run.rrd", "run")
+    rec.start(make_terrain(compose_cfg(*TINY).terrain), None)
+    rec.log_episodes([{"episode": 1, "frames": 5, "steps": 5, "return": 1.0, "success": 1, "epsilon": 1.0,
+                       "loss": None, "qtarget": 0.0}])
+    rec.close()
+    for path, plots in ((tmp_path / "run.rrd", 8), (viewed[0], 4)):
+        views, ranges = whole_run_axes(path)
+        assert views == plots, path
+        assert ranges == [[{"start": None, "end": None}]] * plots, path

@@ -99,7 +99,8 @@ def default_blueprint(terrain_shape: tuple[int, int] | None = None,
     plots = [
         rrb.TimeSeriesView(origin=entity, name=name,
                            defaults=[rr.SeriesLines(names=name, colors=[colour], widths=1.5)],
-                           plot_legend=rrb.PlotLegend(visible=False))
+                           plot_legend=rrb.PlotLegend(visible=False),
+                           axis_x=whole_run_axis())
         for entity, name, colour in series
     ]
     return rrb.Blueprint(
@@ -126,6 +127,13 @@ def _map_views(body_eye: tuple[float, float, float] | None):  # noqa: ANN202 - a
     body = rrb.Spatial3DView(origin="body3d", name="body", eye_controls=rrb.EyeControls3D(
         kind="Orbital", position=body_eye, look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)))
     return rrb.Horizontal(level_map, body)
+
+
+def whole_run_axis() -> rrb.TimeAxis:
+    """A time axis that spans the whole run: without it the viewer opens a plot on a trailing
+    window around the time cursor (in a run of 11 580 episodes, about the last 1 000 were shown)."""
+    whole = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
+    return rrb.TimeAxis(view_range=whole)
 
 
 def _eye(terrain_shape: tuple[int, int] | None) -> rrb.EyeControls3D | None:
