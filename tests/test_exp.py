@@ -17,6 +17,7 @@ from hopper_rl.terrain import make_terrain
 # name -> (terrain config, start, goal, perturbed percent); cells from NOTES.md §6 (paper centres - 0.5)
 EXPERIMENTS = {
     "discrete": ("hopper_rl.terrain.discrete", [2, 27], [26, 3], 0),
+    "discrete_paper": ("hopper_rl.terrain.discrete_paper", [2, 27], [26, 3], 0),  # Fig. 9's character (issue 11)
     "terrainA": ("hopper_rl.terrain.surface_a", [1, 1], [25, 27], 0),
     "terrainB": ("hopper_rl.terrain.surface_b", [4, 27], [23, 3], 0),
     "perturb1pct": ("hopper_rl.terrain.surface_b", [4, 27], [23, 3], 1),

@@ -1,6 +1,9 @@
 """Seeded, reproducible stand-ins for the paper's maps (they were never published).
 
 - :func:`discrete`: a plateau map like Fig. 9 (axis-aligned plateaus stacked on sea level).
+- :func:`discrete_paper`: a plateau map with Fig. 9's character: plateaus *and* basins, so plenty
+  of cells lie below sea level, cliffs (hazards) along the way, and a min-energy route through the
+  interior with a walk/roll/hop mix.
 - :func:`surface_a`, :func:`surface_b`: smooth hypothetical 3-D surfaces like Fig. 14, written as
   the distance of each cell centre to the body's centre of mass and converted by §2.1
   (:func:`~hopper_rl.terrain.conversion.distances_to_levels`).
@@ -50,6 +53,47 @@ def discrete(
         x0 = int(rng.integers(0, max(1, width - w + 1)))
         levels[y0 : y0 + h, x0 : x0 + w] += int(rng.choice([-1, 1, 1]))
     return Terrain(levels, tuple(start), tuple(goal), name="discrete")
+
+
+def discrete_paper(
+    height: int = 30,
+    width: int = 30,
+    start: Sequence[int] = (2, 27),
+    goal: Sequence[int] = (26, 3),
+    seed: int = 55,
+    rectangles: int = 45,
+    min_side: int = 4,
+    max_side: int = 10,
+    down: float = 0.5,
+) -> Terrain:
+    """``rectangles`` random rectangles, each lowering (probability ``down``) or raising its cells
+    by one level; overlaps add up, so two-level steps (hazards) appear at the edges of stacked
+    ones. Sides are drawn uniformly in ``min_side..max_side`` cells; a rectangle's corner may lie
+    off the map (it is clipped), so the map's edge is as rugged as its interior (``discrete``
+    keeps rectangles inside, which leaves a flat rim an optimum can walk along).
+
+    Defaults (``conf/terrain/discrete_paper.yaml``): seed 55 was picked among seeds 0-59 of these
+    parameters as one whose map has, from the paper's start [2, 27] to its target [26, 3], a
+    min-energy route of 48 steps (the paper's Fig. 10 length: the Manhattan distance) with at least
+    two walks, rolls and hops, no cell on the map's edge, at least five cells beside a hazard, at
+    least a quarter of the cells below sea level, and a γ = 0.9 discounted optimum that reaches
+    the target (``tests/test_discrete_paper.py`` checks these from the map and the oracle).
+    """
+    _check_size(height, width)
+    if not (1 <= min_side <= max_side):
+        raise HopperError(f"need 1 <= min_side <= max_side, got {min_side}, {max_side}")
+    if not 0.0 <= down <= 1.0:
+        raise HopperError(f"down must be a probability in [0, 1], got {down}")
+    rng = np.random.default_rng(seed)
+    levels = np.zeros((height, width), dtype=np.int64)
+    for _ in range(rectangles):
+        h = int(rng.integers(min_side, max_side + 1))
+        w = int(rng.integers(min_side, max_side + 1))
+        y0 = int(rng.integers(-h + 1, height))
+        x0 = int(rng.integers(-w + 1, width))
+        step = -1 if rng.random() < down else 1
+        levels[max(0, y0) : y0 + h, max(0, x0) : x0 + w] += step
+    return Terrain(levels, tuple(start), tuple(goal), name="discrete_paper")
 
 
 def _unit_grid(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
