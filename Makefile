@@ -48,7 +48,7 @@ bodies: setup
 
 # The tests that need the fetched models
 test-bodies: bodies
-	$(PY) -m pytest -m bodies $(ARGS)
+	HOPPER_RL_BODIES="$(BODIES_DIR)" $(PY) -m pytest -m bodies $(ARGS)
 
 lint: setup
 	$(PY) -m ruff check .

@@ -371,3 +371,30 @@ def test_recording_holds_the_body_with_window_and_draped_paths(tmp_path):
     assert np.abs(outline[:, 2]).max() == pytest.approx(0.3 * A / (A + B), rel=0.01)
     greedy = component_values(tmp_path / "r.rrd", "body3d/greedy", "LineStrips3D:strips")
     assert len(greedy[0][1][0]) == 4
+
+
+def _outer_radii(body, lats, lons):
+    la, lo = np.meshgrid(np.radians(lats), np.radians(lons), indexing="ij")
+    d = np.stack([np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)], -1).reshape(-1, 3)
+    return body.distance_along(d, np.full(len(d), 1e9)).reshape(la.shape), d.reshape(*la.shape, 3)
+
+
+@pytest.mark.bodies
+def test_named_sites_are_where_the_exp_files_say():
+    # 67P's neck: the surface closest to the centre of mass, over the saddle at about (72, -40)
+    comet = load_body("67P")
+    lats, lons = np.arange(-87.0, 88.0, 3.0), np.arange(-180.0, 180.0, 3.0)
+    r, _ = _outer_radii(comet, lats, lons)
+    i, j = np.unravel_index(np.argmin(r), r.shape)
+    assert 65 <= lats[i] <= 80 and -60 <= lons[j] <= -15 and r[i, j] < 0.3 * comet.mean_radius_m
+    # Phobos' Stickney: on the equator, the deepest dip below the body's best-fit ellipsoid is near
+    # lon 40 (model frame), with the raised rim east of it near lon 60
+    moon = load_body("phobos")
+    lats, lons = np.arange(-88.0, 89.0, 2.0), np.arange(-180.0, 180.0, 2.0)
+    r, d = _outer_radii(moon, lats, lons)
+    coef, *_ = np.linalg.lstsq(d.reshape(-1, 3) ** 2, 1.0 / r.reshape(-1) ** 2, rcond=None)
+    rel = r * np.sqrt(d**2 @ coef) - 1.0  # radius over the ellipsoid's, minus one
+    eq = rel[np.argmin(np.abs(lats))]
+    assert 34 <= lons[np.argmin(eq)] <= 46 and eq.min() < -0.08
+    rim = eq[(lons >= 52) & (lons <= 66)]
+    assert rim.max() > 0.05

@@ -28,7 +28,8 @@ EXPERIMENTS = {
 
 
 def test_every_exp_file_is_listed():
-    files = {p.stem for p in (Path(CONFIG_DIR) / "exp").glob("*.yaml")}
+    # body_*: windows on real bodies (issue 14), tested in tests/test_body.py
+    files = {p.stem for p in (Path(CONFIG_DIR) / "exp").glob("*.yaml") if not p.stem.startswith("body_")}
     assert files == set(EXPERIMENTS)
     for name in files:
         assert (Path(CONFIG_DIR) / "exp" / f"{name}.yaml").read_text().startswith("# @package _global_")
