@@ -46,15 +46,25 @@ def _pairs(loss) -> list[tuple[torch.Tensor, torch.Tensor]]:
     return [(online[k], target[k]) for k in sorted(online.keys())]
 
 
+def _weight_bias(loss) -> tuple[torch.Tensor, torch.Tensor]:
+    target = loss.target_value_network_params.flatten_keys()
+    (w,) = [target[k] for k in target.keys() if k.endswith("weight")]
+    (b,) = [target[k] for k in target.keys() if k.endswith("bias")]
+    return w, b
+
+
 # ---------------------------------------------------------------------------------------------
 # HardUpdate: the target equals the online net exactly at calls K, 2K, ... and not in between
 # ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
 @pytest.mark.parametrize("interval", [1, 3, 4])
-def test_hard_update_copies_exactly_at_multiples_of_k(interval):
+def test_hard_update_copies_exactly_at_multiples_of_k(interval, plain):
     a = _agent("dqn", target_update_interval=interval)
     torch.manual_seed(0)
-    net = make_actor(torch.nn.Linear(3, 4), SPEC)
-    loss, updater = make_loss(a, net)
+    qnet = torch.nn.Linear(3, 4)
+    net = make_actor(qnet, SPEC)
+    loss, updater = make_loss(a, net, qnet if plain else None)
+    x = torch.randn(5, 3)
     copied: list[torch.Tensor] | None = None
     for call in range(1, 3 * interval + 3):
         with torch.no_grad():  # the online net moves before every learning step
@@ -63,6 +73,9 @@ def test_hard_update_copies_exactly_at_multiples_of_k(interval):
         before = [t.clone() for _, t in _pairs(loss)]
         updater.step()
         pairs = _pairs(loss)
+        if plain:  # the loop's loss: its plain target net computes with the loss's target tensors
+            with torch.no_grad():
+                assert torch.equal(loss.nets.target(x), torch.nn.functional.linear(x, *_weight_bias(loss)))
         if call % interval == 0:
             assert all(torch.equal(o, t) for o, t in pairs), f"call {call}: no copy"
             copied = [t.clone() for _, t in pairs]
@@ -94,12 +107,13 @@ Y = {False: [3.0, 1.0, -1.0, -4.0], True: [0.5, -2.0, -3.0, -4.0]}
 Q_SA = [4.0, 4.0, 5.0, 9.0]  # Q_online(s, a) of the four rows
 
 
-def _table_loss(double: bool):
+def _table_loss(double: bool, plain: bool = False):
+    """A Q-table loss with the tables above: TorchRL's DQNLoss, or the loop's PlainDQNLoss."""
     qnet = QTable(4)
     with torch.no_grad():
         qnet.q.copy_(torch.tensor(Q_ONLINE, dtype=torch.float32))
     a = _agent("dqn", double=double, gamma=GAMMA, target_update_interval=1000)
-    loss, updater = make_loss(a, make_actor(qnet, SPEC))
+    loss, updater = make_loss(a, make_actor(qnet, SPEC), qnet if plain else None)
     ((_, target),) = _pairs(loss)
     with torch.no_grad():
         target.copy_(torch.tensor(Q_TARGET, dtype=torch.float32))
@@ -117,24 +131,27 @@ def _transitions() -> TensorDict:
     }, batch_size=[len(ROWS)])
 
 
+@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
 @pytest.mark.parametrize("double", [False, True], ids=["dqn", "double"])
-def test_td_targets_of_a_hand_built_episode(double):
-    qnet, loss, _ = _table_loss(double)
+def test_td_targets_of_a_hand_built_episode(double, plain):
+    qnet, loss, _ = _table_loss(double, plain)
     tv = TargetValues(loss, qnet, GAMMA)
     b = _transitions()
     y = tv(b["next", "reward"].squeeze(-1), b["next", "observation"], b["next", "terminated"].squeeze(-1))
     assert y.tolist() == Y[double]
-    # DQNLoss (TorchRL's TD(0) estimator, the one that trains the agent) agrees row by row:
-    # its td_error is (Q(s, a) - y)^2, so it masks terminated rows and bootstraps truncated ones too.
-    loss(b)
+    # The loss that trains the agent agrees row by row: its td_error is (Q(s, a) - y)^2, so it
+    # masks terminated rows and bootstraps truncated ones too; its (mean L2) loss is their mean.
+    out = loss(b)
     expected = [(q - t) ** 2 for q, t in zip(Q_SA, Y[double], strict=True)]
     assert b["td_error"].reshape(-1).tolist() == pytest.approx(expected, abs=1e-5)
+    assert float(out["loss"]) == pytest.approx(sum(expected) / 4)
 
 
-def test_accumulated_qtarget_of_hand_built_episodes():
+@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
+def test_accumulated_qtarget_of_hand_built_episodes(plain):
     # Two rovers, three steps. Rover 0 runs the truncated episode (rows 1-3); rover 1 runs the
     # terminated one (row 4) and then starts rows 1-2 of a new episode that is still running.
-    qnet, loss, _ = _table_loss(double=False)
+    qnet, loss, _ = _table_loss(double=False, plain=plain)
     tv = TargetValues(loss, qnet, GAMMA)
     b = _transitions()
     order = torch.tensor([[0, 1, 2], [3, 0, 1]])
@@ -187,10 +204,11 @@ def _weights_by_index(rb, n: int = 256) -> dict[int, float]:
     return out
 
 
-def test_priorities_after_a_learning_step_are_abs_td_error_plus_eps_to_alpha():
+@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
+def test_priorities_after_a_learning_step_are_abs_td_error_plus_eps_to_alpha(plain):
     cfg = compose_cfg("replay=prioritized").replay
     alpha, eps = float(cfg.alpha), float(cfg.eps)
-    qnet, loss, _ = _table_loss(double=False)
+    qnet, loss, _ = _table_loss(double=False, plain=plain)
     rb = make_replay(cfg, batch_size=4, seed=0)
     b = _transitions()
     rb.extend(b)
@@ -333,12 +351,13 @@ def test_duplicate_weights_on_a_non_square_map():
     assert prioritized["priority_weight"].tolist() == pytest.approx([1.0, 4.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0])
 
 
-def test_fast_agent_weights_reach_the_loss():
+@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
+def test_fast_agent_weights_reach_the_loss(plain):
     # A summed L2 loss on a Q table with weights 1/k: k copies of one (cell, action) move it as
     # far as one copy would. Q = 0 everywhere, target net 0, reward r: loss = sum_i w_i r_i^2.
     qnet = QTable(6)
     a = copy.deepcopy(compose_cfg("agent=fast").agent)
-    loss, _ = make_loss(a, make_actor(qnet, SPEC))
+    loss, _ = make_loss(a, make_actor(qnet, SPEC), qnet if plain else None)
     n = 3
     sample = TensorDict({
         "observation": torch.zeros(n, 1), "cell": torch.zeros(n, 2, dtype=torch.int64),
