@@ -9,7 +9,11 @@ Prints ``{"reachable", "min_energy": {"energy", "steps", "moves", "path"},
 "discounted": {"value", "reaches_goal", "path"}}`` with paths from start to goal inclusive. An
 unreachable goal is an error (exit 2), as is any malformed input. With ``terrain=body`` it also
 prints ``"map"``: the body, site, window, §2.1's d_n/d_f/sea level, the level histogram and the
-hazard share (see ``hopper_rl.terrain.body.Site.summary``).
+hazard share (see ``hopper_rl.terrain.body.Site.summary``). With ``env.slip=p > 0`` (Eq. 3) it
+also prints ``"stochastic"``: the exact stochastic oracle's values and outcomes (success
+probability, expected energy and steps within ``env.max_steps``) of the slip-aware optimal
+policies, of the deterministic optimum's policy and of its path executed blindly
+(:func:`hopper_rl.oracle.stochastic.summary`).
 """
 
 from __future__ import annotations
@@ -34,6 +38,13 @@ def plan(cfg: DictConfig) -> dict:
             "by walking, rolling and hopping"
         )
     out = result.to_json()
+    slip = float(cfg.env.get("slip", 0.0) or 0.0)
+    if slip != 0.0:
+        from hopper_rl.oracle import build_model
+        from hopper_rl.oracle.stochastic import summary
+
+        model = build_model(terrain, make_rewards(cfg.env.reward), str(cfg.env.off_map))
+        out["stochastic"] = summary(model, float(cfg.agent.gamma), slip, int(cfg.env.max_steps))
     site = getattr(terrain, "site", None)
     if site is not None:  # terrain=body: where the map lies, its levels and hazards
         out["map"] = site.summary(terrain.levels, terrain.cost_scale) | {

@@ -174,3 +174,26 @@ def test_slip_is_validated():
         with pytest.raises(HopperError, match=r"env.slip must be in \[0, 1\)"):
             validate(compose_cfg(f"env.slip={bad}"))
     validate(compose_cfg("env.slip=0.2"))
+
+
+def test_plan_prints_the_stochastic_oracle_only_with_slip(tmp_path):
+    from hopper_rl.plan import plan
+
+    path = tmp_path / "small.csv"
+    path.write_text("\n".join(",".join(str(v) for v in row) for row in LEVELS))
+    small = ["terrain=file", f"terrain.path={path}", "terrain.start=[0,3]", "terrain.goal=[4,0]"]
+    base = plan(compose_cfg(*small, config_name="plan"))
+    out = plan(compose_cfg(*small, "env.slip=0.25", "env.max_steps=60", config_name="plan"))
+    assert "stochastic" not in base and {k: out[k] for k in base} == base
+    model = build_model(SMALL)
+    sto = out["stochastic"]
+    best = st.value_iteration(model, 1.0, 0.25)
+    assert sto["min_energy"]["value"] == best.value
+    assert sto["min_energy"]["optimal_policy"]["success"] == st.evaluate_policy(model, best.policy, 0.25, 60).success
+    disc = st.value_iteration(model, 0.9, 0.25)
+    assert sto["discounted"]["value"] == disc.value
+    assert sto["discounted"]["optimal_policy"]["expected_return"] == st.evaluate_policy(
+        model, disc.policy, 0.25, 60, gamma=0.9).expected_return
+    # the slip-aware policy is at least as good as replanning with the deterministic optimum
+    assert (sto["min_energy"]["optimal_policy"]["expected_return"]
+            >= sto["min_energy"]["deterministic_policy"]["expected_return"] - 1e-9)

@@ -266,3 +266,38 @@ def monte_carlo(model: Model, slip: float, episodes: int, seed: int, *, policy: 
          "energy_if_success": se(energy[goal]) if goal.sum() > 1 else float("nan"),
          "steps": se(steps), "expected_return": se(ret)},
     )
+
+
+def summary(model: Model, gamma: float, slip: float, max_steps: int = 1000) -> dict[str, Any]:
+    """What ``python -m hopper_rl.plan env.slip=p`` prints under ``"stochastic"``: for the
+    min-energy objective (γ = 1) the slip-aware optimal policy's outcome and value, the
+    deterministic optimum's policy (replanning from wherever a slip leads, as if there were none)
+    and its path executed blindly; for the discounted objective (``gamma``) the optimal value and
+    its policy's outcome. Outcomes within ``max_steps`` (the episode cap)."""
+    from hopper_rl.oracle.min_energy import min_energy_path
+
+    slip = check_slip(slip)
+    best = value_iteration(model, 1.0, slip)
+    naive = value_iteration(model, 1.0, 0.0).policy
+    me = min_energy_path(model)
+    disc = value_iteration(model, gamma, slip)
+    keep = ("success", "hazard", "unfinished", "energy", "energy_if_success", "steps", "expected_return")
+
+    def brief(o: Outcome) -> dict[str, Any]:
+        return {k: getattr(o, k) for k in keep}
+
+    return {
+        "slip": slip,
+        "max_steps": int(max_steps),
+        "min_energy": {
+            "value": best.value,
+            "optimal_policy": brief(evaluate_policy(model, best.policy, slip, max_steps)),
+            "deterministic_policy": brief(evaluate_policy(model, naive, slip, max_steps)),
+            "path_open_loop": None if me is None
+            else brief(evaluate_actions(model, path_actions(model, me.path), slip)),
+        },
+        "discounted": {
+            "gamma": float(gamma), "value": disc.value,
+            "optimal_policy": brief(evaluate_policy(model, disc.policy, slip, max_steps, gamma=gamma)),
+        },
+    }
