@@ -16,11 +16,12 @@ The algorithm per agent is the single-seed loop's (``hopper_rl/train/loop.py``) 
 one frame per batch: ε-greedy action (EGreedyModule's schedule, stepped once per update), one
 environment step, the transition stored with PER's default priority, then ``updates_per_batch``
 Double-DQN / dueling updates once the memory holds ``max(learning_starts, batch_size)``
-transitions (TD0 target ``r + γ (1 - terminated) Q_target(s', a*)``, loss ``w · td²`` reduced per
-``agent.loss_reduction``, priorities ``|td|``, β annealed to ``beta_end``, target copied every
-``target_update_interval`` updates), greedy evaluations every ``eval.every_frames`` frames. Its
-random draws come from its own stream, not the global generators, so a vectorised run and a
-single-seed run with the same seed are two samples of the same process, not the same numbers.
+transitions (TD0 target ``r + γ (1 - terminated) Q_target(s', a*)``, loss ``td²`` reduced per
+``agent.loss_reduction`` as DQNLoss does (the PER-weighted average for ``mean``), priorities
+``|td|``, β annealed to ``beta_end``, target copied every ``target_update_interval`` updates),
+greedy evaluations every ``eval.every_frames`` frames. Its random draws come from its own
+stream, not the global generators, so a vectorised run and a single-seed run with the same seed
+are two samples of the same process, not the same numbers.
 
 The rovers: each job's ``HopperEnv`` supplies its transition and observation tables; the K tables
 are concatenated (agent k's cells are offset by the cells before it), so one gather steps every
@@ -254,7 +255,8 @@ class Learners:
     def learn(self, uniform: torch.Tensor, new: tuple | None) -> torch.Tensor | None:
         """One update of every agent from its own minibatch (``uniform [K, B]``); with ``new`` =
         ``(reward, next_obs, terminated)`` of the frame just collected, also returns its TD target
-        under the pre-update networks (the accumulated Qtarget), from the same forward pass."""
+        under the pre-update networks (the accumulated Qtarget), from the same no-grad pass as the
+        minibatch's next states."""
         b = self.batch_size
         index, batch, weight = self.replay.sample(uniform)
         s, s2 = batch["obs"], batch["next_obs"]
@@ -266,8 +268,13 @@ class Learners:
         q = self.net(s)
         y = self.td_target(reward, nexts, terminated)
         td = q[:, :b].gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1) - y[:, :b]
-        per_item = td.pow(2) if weight is None else td.pow(2) * weight
-        loss = per_item.mean(1) if self.mean else per_item.sum(1)
+        # DQNLoss's reduction (torchrl.objectives.utils._reduce): with importance weights, "mean"
+        # is the weighted average sum(w * td^2) / sum(w), "sum" is sum(w * td^2)
+        sq = td.pow(2)
+        if weight is None:
+            loss = sq.mean(1) if self.mean else sq.sum(1)
+        else:
+            loss = (sq * weight).sum(1) / weight.sum(1) if self.mean else (sq * weight).sum(1)
         self.net.zero_grad_()
         loss.sum().backward()  # a sum: each agent's gradient is its own loss's
         self.optim.step()

@@ -1,0 +1,255 @@
+"""Many seeds in one process (``hydra/launcher=vectorized``): the batched parts against TorchRL's
+single-agent ones, determinism, independence of the agents, the CLI's per-job directories."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import run_module
+from helpers import TINY, compose_cfg
+from tensordict import TensorDict
+from torchrl.data import LazyTensorStorage
+from torchrl.data.replay_buffers.samplers import PrioritizedSampler
+
+from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet
+from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet
+from hopper_rl.env import make_env
+from hopper_rl.train.inputs import prepare
+from hopper_rl.train.vectorized import Job, Learners, Rovers, train_group
+
+TIMING = ("wall_seconds", "frames_per_second", "vectorized")
+FRAMES = ["collector.total_frames=2500", "eval.every_frames=500", "agent.learning_starts=100"]
+
+
+# -- the per-agent PER sampler against TorchRL's -------------------------------------------------
+def _torchrl_sampler(priority: torch.Tensor, alpha: float, beta: float, eps: float):
+    n = len(priority)
+    storage = LazyTensorStorage(n)
+    storage.set(torch.arange(n), TensorDict({"x": torch.zeros(n)}, [n]))
+    sampler = PrioritizedSampler(n, alpha, beta, eps)
+    sampler.update_priority(torch.arange(n), priority)
+    return sampler, storage
+
+
+def test_batched_sampler_draws_like_torchrls_prioritized_sampler():
+    # 12 agents with their own priorities (a wide spread: 1e-3 .. 3, so uniform or un-powered
+    # sampling would be far off). Each agent's empirical distribution over 40 000 draws must be
+    # within total-variation 0.03 of the exact p^alpha / sum (expected TV ~0.01 at this n and
+    # 120 entries), as must TorchRL's own sampler with the same priorities; the importance weights
+    # of the same entries must agree.
+    alpha, beta, eps, n, draws, k = 0.6, 0.4, 1e-6, 120, 40_000, 12
+    gen = torch.Generator().manual_seed(7)
+    priority = torch.rand(k, n, generator=gen).pow(4) * 3 + 1e-3
+    mine = BatchedPrioritizedSampler(k, capacity=150, alpha=alpha, beta=beta, eps=eps, block=32)
+    for slot in range(n):
+        mine.extend(slot)
+    mine.update_priority(torch.arange(n).expand(k, n), priority)
+    index, info = mine.sample_from_uniform(torch.rand(k, draws, generator=gen), n)
+    assert index.shape == (k, draws) and int(index.max()) < n
+    torch.manual_seed(0)
+    for a in range(k):
+        exact = (priority[a].double() + eps) ** alpha
+        exact = exact / exact.sum()
+        uniform_tv = 0.5 * float((exact - 1 / n).abs().sum())
+        assert uniform_tv > 0.2  # the check below can tell PER from uniform sampling
+        ours = torch.bincount(index[a], minlength=n).double() / draws
+        assert 0.5 * float((ours - exact).abs().sum()) < 0.03
+        ref, storage = _torchrl_sampler(priority[a], alpha, beta, eps)
+        ref_index, ref_info = ref.sample(storage, draws)
+        theirs = torch.bincount(ref_index, minlength=n).double() / draws
+        assert 0.5 * float((theirs - exact).abs().sum()) < 0.03
+        assert 0.5 * float((theirs - ours).abs().sum()) < 0.05
+        weight_of = dict(zip(ref_index.tolist(), ref_info["priority_weight"].tolist(), strict=True))
+        for i, w in zip(index[a, :500].tolist(), info["priority_weight"][a, :500].tolist(), strict=True):
+            if i in weight_of:
+                assert w == pytest.approx(weight_of[i], rel=1e-5)
+
+
+def test_batched_sampler_new_entries_get_the_largest_priority_seen_like_torchrl():
+    # TorchRL gives a new entry the largest raw priority ever set (1 before any update); with
+    # alpha = 1 the newest entry's sampling share tells which priority it got.
+    mine = BatchedPrioritizedSampler(2, capacity=64, alpha=1.0, beta=0.5, eps=0.0, block=8)
+    ref = PrioritizedSampler(64, 1.0, 0.5, 0.0)
+    for slot in range(10):
+        mine.extend(slot)
+    ref.update_priority(torch.arange(10), ref.default_priority)
+    p = torch.tensor([0.5, 4.0, 0.25, 1.0, 2.0, 0.5, 0.5, 0.5, 0.5, 0.5])
+    mine.update_priority(torch.arange(10).expand(2, 10), torch.stack([p, p / 8]))
+    ref.update_priority(torch.arange(10), p)
+    mine.extend(10)
+    ref.update_priority(torch.tensor([10]), ref.default_priority)
+    assert float(ref.default_priority) == 4.0
+    assert mine.priority[0, 10].item() == 4.0  # agent 0's max; agent 1 keeps its own (1, from before)
+    assert mine.priority[1, 10].item() == 1.0
+
+
+# -- the batched network and one update against TorchRL's DQNLoss --------------------------------
+@pytest.mark.parametrize("agent", ["dqn", "double_dueling"])
+def test_batched_net_is_k_single_networks(agent):
+    a = compose_cfg(f"agent={agent}").agent
+    nets = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        nets.append(make_qnet(a, 8))
+    batched = BatchedQNet(nets, "relu")
+    x = torch.randn(3, 7, 8)
+    out = batched(x)
+    for k, net in enumerate(nets):
+        assert torch.allclose(out[k], net(x[k]), atol=1e-6)
+        copy = make_qnet(a, 8)
+        copy.load_state_dict(batched.state_dict_of(k))  # the checkpoint format loads into make_qnet
+        assert torch.allclose(copy(x[k]), net(x[k]), atol=1e-6)
+
+
+def _jobs(tmp_path: Path, seeds: list[int], *overrides: str, starts: list[str] | None = None) -> list[Job]:
+    jobs = []
+    for i, seed in enumerate(seeds):
+        extra = [f"terrain.start={starts[i]}"] if starts else []
+        cfg = compose_cfg(*TINY, f"seed={seed}", *FRAMES, *extra, *overrides)
+        jobs.append(Job(cfg, tmp_path / f"job{i}", f"seed={seed}", prepare(cfg)))
+    return jobs
+
+
+@pytest.mark.parametrize("replay", ["prioritized", "uniform"])
+def test_one_batched_update_is_torchrls_dqnloss_and_rmsprop_per_agent(tmp_path, replay):
+    # Fill three agents' memories with random transitions, take one learning step of the batched
+    # engine, and redo it per agent with TorchRL's DQNLoss (Double DQN, dueling net, TD0) and
+    # torch's RMSprop on that agent's own network: same loss, same new weights, same priorities.
+    jobs = _jobs(tmp_path, [0, 1, 2], f"replay={replay}")
+    rovers = Rovers(jobs)
+    ln = Learners(jobs, rovers.obs.shape[1])
+    gen = torch.Generator().manual_seed(3)
+    for _ in range(300):
+        state = torch.randint(0, 36, (3,), generator=gen) + rovers.offset
+        action = torch.randint(0, 4, (3,), generator=gen)
+        nxt = rovers.next_state[state, action]
+        ln.replay.extend(rovers.obs[state], action, rovers.reward[state, action], rovers.obs[nxt],
+                         rovers.terminal[state, action])
+    if ln.replay.sampler is not None:  # non-uniform priorities, so the importance weights matter
+        ln.replay.sampler.update_priority(torch.arange(300).expand(3, 300), torch.rand(3, 300, generator=gen))
+    uniform = torch.rand(3, ln.batch_size, generator=gen)
+    index, batch, weight = ln.replay.sample(uniform)
+    before = [ln.net.state_dict_of(k) for k in range(3)]
+    ln.learn(uniform, None)
+    a = jobs[0].cfg.agent
+    for k in range(3):
+        qnet = make_qnet(a, 8)
+        qnet.load_state_dict(before[k])
+        actor = make_actor(qnet, make_env(jobs[k].cfg.env, jobs[k].inputs.terrain).action_spec_unbatched)
+        loss_fn, _ = make_loss(a, actor)
+        optim = make_optimizer(a, loss_fn)
+        td = TensorDict({
+            "observation": batch["obs"][k], "action": batch["action"][k],
+            "next": {"observation": batch["next_obs"][k], "reward": batch["reward"][k][:, None],
+                     "terminated": batch["terminated"][k][:, None], "done": batch["terminated"][k][:, None]},
+        }, [ln.batch_size])
+        if weight is not None:
+            td.set("priority_weight", weight[k])
+        loss = loss_fn(td)["loss"]
+        assert float(loss.detach()) == pytest.approx(float(ln.loss_sum[k]), rel=1e-5)
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+        for key, value in qnet.state_dict().items():
+            assert torch.allclose(value, ln.net.state_dict_of(k)[key], atol=1e-6), key
+        if ln.replay.sampler is not None:
+            stored = ln.replay.sampler.priority[k, index[k]].float()
+            expected = (td.get("td_error").squeeze(-1).sqrt() + ln.replay.sampler.eps).pow(ln.replay.sampler.alpha)
+            assert torch.allclose(stored, expected.float(), rtol=1e-4)
+
+
+# -- determinism, independence, K-invariance ------------------------------------------------------
+def _results(jobs: list[Job]) -> dict[int, tuple[dict, list[dict], list[dict]]]:
+    out = {}
+    for job, summary in zip(jobs, train_group(jobs), strict=True):
+        s = {k: v for k, v in summary.items() if k not in TIMING}
+        if s["first_success"]:
+            s["first_success"] = {k: v for k, v in s["first_success"].items() if k != "seconds"}
+        assert s == {k: v for k, v in json.loads((job.run_dir / "summary.json").read_text()).items()
+                     if k not in TIMING} | {"first_success": s["first_success"]}
+        rows = {}
+        for name in ("episodes", "evals"):
+            with (job.run_dir / f"{name}.csv").open() as f:
+                rows[name] = [{k: v for k, v in r.items() if k != "seconds"} for r in csv.DictReader(f)]
+        out[int(job.cfg.seed)] = (s, rows["episodes"], rows["evals"])
+    return out
+
+
+def test_same_sweep_twice_gives_the_same_results(tmp_path):
+    first = _results(_jobs(tmp_path / "a", [0, 1, 2]))
+    second = _results(_jobs(tmp_path / "b", [0, 1, 2]))
+    assert first == second
+    assert first[0][0]["episodes"] > 20 and first[0][0]["updates"] == 2401
+    assert first[0][1] != first[1][1]  # the seeds do differ
+
+
+def test_an_agent_does_not_depend_on_its_companions_or_their_number(tmp_path):
+    # Seed 1 alone, beside seeds 0 and 2, and beside 7 and 2 on another start cell: its episodes,
+    # evaluations and summary are bit-identical in all three; so are seed 2's in the last two,
+    # although one companion changed its seed and another its map.
+    alone = _results(_jobs(tmp_path / "a", [1]))
+    three = _results(_jobs(tmp_path / "b", [0, 1, 2]))
+    other = _results(_jobs(tmp_path / "c", [7, 1, 2], starts=["[5,5]", "[0,5]", "[0,5]"]))
+    assert alone[1] == three[1] == other[1]
+    assert three[2] == other[2]
+    assert three[0] != other[7]
+    assert alone[1][1] and alone[1][2]
+
+
+# -- the launcher, end to end ------------------------------------------------------------------------
+def test_cli_sweep_writes_per_job_runs_that_analysis_evaluate_and_resume_accept(tmp_path):
+    d = tmp_path / "sweep"
+    args = ["-m", *TINY, "seed=0,1,2", "hydra/launcher=vectorized", *FRAMES, "progress=false",
+            f"hydra.sweep.dir={d}"]
+    r = run_module("hopper_rl.run", *args)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "group 1/1: 3 agents" in r.stderr
+    for i in range(3):
+        job = d / str(i)
+        for name in ("summary.json", "episodes.csv", "evals.csv", "checkpoint.pt", "recording.rrd",
+                     ".hydra/config.yaml", ".hydra/overrides.yaml"):
+            assert (job / name).exists(), (job, name)
+        assert json.loads((job / "summary.json").read_text())["seed"] == i
+    # the same jobs in-process: same summaries (timings aside)
+    direct = _results(_jobs(tmp_path / "direct", [0, 1, 2]))
+    for i in range(3):
+        s = json.loads((d / str(i) / "summary.json").read_text())
+        assert {k: v for k, v in s.items() if k not in (*TIMING, "run_name", "first_success")} == \
+            {k: v for k, v in direct[i][0].items() if k not in ("run_name", "first_success")}
+    from analysis.load import collect
+    found = collect(d)
+    assert sorted(run.seed for run in found.runs) == [0, 1, 2] and not found.problems
+    e = run_module("hopper_rl.evaluate", f"checkpoint={d / '1' / 'checkpoint.pt'}")
+    assert e.returncode == 0, e.stderr[-2000:]
+    assert json.loads(e.stdout)["greedy"] == json.loads((d / "1" / "summary.json").read_text())["greedy"]
+    # resume: finished jobs are not trained again (their files are left as they were)
+    before = {i: (d / str(i) / "summary.json").read_text() for i in range(3)}
+    again = run_module("hopper_rl.run", *args, "resume=true")
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stderr.count("not trained again") == 3
+    assert {i: (d / str(i) / "summary.json").read_text() for i in range(3)} == before
+
+
+def test_cli_bad_jobs_fail_alone_with_one_line_and_exit_2(tmp_path):
+    # start [0,2] is walled in (unreachable goal): that job writes failed.json, the other trains
+    d = tmp_path / "sweep"
+    r = run_module("hopper_rl.run", "-m", *TINY, "terrain.start=[0,5],[0,2]", "hydra/launcher=vectorized",
+                   *FRAMES, "collector.total_frames=300", "progress=false", "record.mode=off",
+                   f"hydra.sweep.dir={d}")
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert "Traceback" not in r.stderr
+    assert "unreachable" in json.loads((d / "1" / "failed.json").read_text())["error"]
+    assert (d / "0" / "summary.json").exists() and not (d / "1" / "summary.json").exists()
+    assert r.stderr.strip().splitlines()[-1].startswith("error: 1 sweep job(s) failed")
+    # a setting the engine does not run: every job of the group fails with one line naming it
+    u = run_module("hopper_rl.run", "-m", *TINY, "seed=0,1", "env.num_envs=4", "hydra/launcher=vectorized",
+                   "progress=false", "record.mode=off", f"hydra.sweep.dir={tmp_path / 'fast'}")
+    assert u.returncode == 2 and "Traceback" not in u.stderr, u.stderr[-3000:]
+    error = json.loads((tmp_path / "fast" / "0" / "failed.json").read_text())["error"]
+    assert "does not support env.num_envs=4" in error
+    assert np.array([(tmp_path / "fast" / str(i) / "failed.json").exists() for i in range(2)]).all()
