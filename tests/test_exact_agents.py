@@ -26,6 +26,7 @@ from hopper_rl.agents.networks import QTable
 from hopper_rl.env.hopper_env import HopperEnv
 from hopper_rl.env.rules import Rewards
 from hopper_rl.terrain import Terrain
+from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
 from hopper_rl.train.loop import learning_reward_postproc, weight_duplicates
 from hopper_rl.train.metrics import Convergence, EpisodeTracker
 
@@ -368,3 +369,46 @@ def test_fast_agent_weights_reach_the_loss(plain):
     }, batch_size=[n])
     weight_duplicates(sample, width=3)
     assert float(loss(sample)["loss"]) == pytest.approx(4.0)  # 3 * (1/3) * (0 - (-2))^2
+
+
+# ---------------------------------------------------------------------------------------------
+# Greedy evaluation: the path argmax-Q takes, scored with the environment's rewards
+# ---------------------------------------------------------------------------------------------
+UP, DOWN, LEFT, RIGHT = range(4)
+
+
+def _greedy(policy: dict[tuple[int, int], int], gamma: float = 0.5, max_steps: int | None = None):
+    env = HopperEnv(Terrain(LEVELS, (0, 0), (2, 1)), rewards=Rewards(), observation="index")
+    table = QTable(6)
+    with torch.no_grad():
+        for (x, y), a in policy.items():
+            table.q[y * 3 + x, a] = 1.0  # every other action stays at 0
+    return greedy_rollout(greedy_q_table(table, env), env, gamma, max_steps)
+
+
+@pytest.mark.parametrize("case,policy,max_steps,expected", [
+    # walk, hop, roll into the goal: energy 0.1 + 0.05; return 0 + 0.5 (-0.1) + 0.25 (-0.05 + 10)
+    ("goal", {(0, 0): RIGHT, (1, 0): RIGHT, (2, 0): DOWN}, None,
+     ([(0, 0), (1, 0), (2, 0), (2, 1)], True, 0.15, 3, 2.4375)),
+    ("loop", {(0, 0): RIGHT, (1, 0): LEFT}, None, ([(0, 0), (1, 0), (0, 0)], False, None, 2, 0.0)),
+    ("blocked", {(0, 0): UP}, None, ([(0, 0), (0, 0)], False, None, 1, 0.0)),
+    ("hazard", {(0, 0): RIGHT, (1, 0): DOWN}, None, ([(0, 0), (1, 0), (1, 1)], False, None, 2, -2.5)),
+    ("step cap", {(0, 0): RIGHT, (1, 0): RIGHT, (2, 0): DOWN}, 2, ([(0, 0), (1, 0), (2, 0)], False, None, 2, -0.05)),
+    ("roll then hop", {(0, 0): DOWN, (0, 1): UP}, None, ([(0, 0), (0, 1), (0, 0)], False, None, 2, -0.1)),
+])
+def test_greedy_rollout_exact(case, policy, max_steps, expected):
+    g = _greedy(policy, max_steps=max_steps)
+    path, reached, energy, steps, ret = expected
+    assert (g.path, g.reached, g.energy, g.steps) == (path, reached, energy, steps)
+    assert g.discounted_return == pytest.approx(ret)
+    assert g.to_json()["path"] == [list(c) for c in path]
+
+
+def test_greedy_rollout_energy_excludes_the_goal_reward_whatever_its_size():
+    env = HopperEnv(Terrain(LEVELS, (0, 0), (2, 1)), rewards=Rewards(goal=3.0), observation="index")
+    table = QTable(6)
+    with torch.no_grad():
+        for s, a in ((0, RIGHT), (1, RIGHT), (2, DOWN)):
+            table.q[s, a] = 1.0
+    g = greedy_rollout(greedy_q_table(table, env), env, gamma=1.0)
+    assert (g.energy, g.discounted_return) == (0.15, pytest.approx(3.0 - 0.15))
