@@ -398,3 +398,14 @@ def test_named_sites_are_where_the_exp_files_say():
     assert 34 <= lons[np.argmin(eq)] <= 46 and eq.min() < -0.08
     rim = eq[(lons >= 52) & (lons <= 66)]
     assert rim.max() > 0.05
+
+
+def test_checkpoint_keeps_the_gravity_costs_and_leaves_plain_maps_as_they_were():
+    from hopper_rl.train.checkpoint import terrain_from_state, terrain_state
+
+    levels = np.array([[0, 1], [1, 2]])
+    plain = Terrain(levels, (0, 0), (1, 1))
+    assert "cost_scale" not in terrain_state(plain)  # checkpoints of the paper's maps unchanged
+    scale = np.array([[0.5, 0.75], [1.25, 1.0 / 3.0]])
+    back = terrain_from_state(terrain_state(Terrain(levels, (0, 0), (1, 1), cost_scale=scale)))
+    assert np.array_equal(back.cost_scale, scale)  # bit for bit: evaluate scores with the same costs

@@ -45,19 +45,24 @@ def atomic_save(obj: Any, path: Path) -> None:
 
 
 def terrain_state(terrain: Terrain) -> dict:
-    return {
+    state = {
         "levels": terrain.levels.tolist(), "start": list(terrain.start), "goal": list(terrain.goal),
         "name": terrain.name, "perturbed": [list(c) for c in terrain.perturbed],
         "altitude": None if terrain.altitude is None else terrain.altitude.tolist(),
     }
+    if terrain.cost_scale is not None:  # terrain=body's gravity: evaluate must score with the same costs
+        state["cost_scale"] = terrain.cost_scale.tolist()
+    return state
 
 
 def terrain_from_state(state: dict) -> Terrain:
     try:
         altitude = state.get("altitude")
+        scale = state.get("cost_scale")
         return Terrain(np.array(state["levels"], dtype=np.int64), tuple(state["start"]), tuple(state["goal"]),
                        name=state["name"], perturbed=tuple(tuple(c) for c in state["perturbed"]),
-                       altitude=None if altitude is None else np.array(altitude))
+                       altitude=None if altitude is None else np.array(altitude),
+                       cost_scale=None if scale is None else np.array(scale, dtype=np.float64))
     except HopperError as exc:
         raise HopperError(f"checkpoint's terrain is invalid: {exc}") from None
     except (KeyError, TypeError, ValueError) as exc:
