@@ -115,6 +115,12 @@ def check_supported(cfg: DictConfig) -> None:
         (str(a.loss) != "l2", f"agent.loss={a.loss} (l2 only)"),
         (str(a.get("loss_reduction", "mean")) not in ("mean", "sum"), "agent.loss_reduction"),
         (str(a.optimizer) not in OPTIMIZERS, f"agent.optimizer={a.optimizer}"),
+        # readings of issue 11 that the batched networks, memories and tables do not implement (yet)
+        (str(a.get("dueling_form", "mean")) != "mean", f"agent.dueling_form={a.get('dueling_form')}"),
+        (a.get("layers_per_levels", None) is not None, "agent.layers_per_levels"),
+        (str(cfg.replay.get("sampling", "independent")) != "independent",
+         f"replay.sampling={cfg.replay.get('sampling')}"),
+        (float(cfg.env.get("slip", 0.0) or 0.0) != 0.0, f"env.slip={cfg.env.get('slip')}"),
     ]
     bad = [name for flag, name in unsupported if flag]
     if bad:
