@@ -7,7 +7,8 @@ defaults:
   - override hydra/job_logging: disabled
   - _self_
 
-checkpoint: null
+checkpoint: null     # RUN_DIR/checkpoint.pt, a planner checkpoint, or `pretrained` (checkpoints/pretrained.pt)
+recording: null      # planner checkpoints: PATH.rrd, a Rerun recording of the rollout
 
 hydra:
   output_subdir: null

@@ -4,11 +4,18 @@ The network and the environment settings (observation, rewards, off-map rule, st
 from the checkpoint. The terrain is the checkpoint's own unless the command line overrides any
 ``terrain`` key, e.g. ``terrain=B terrain.perturb.percent=3`` to test a pre-trained policy on a
 perturbed map. Prints JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}}``.
+
+A planner checkpoint (``python -m hopper_rl.pretrain``; ``checkpoint=pretrained`` is the committed
+``checkpoints/pretrained.pt``) plans on the composed terrain, of any size (``terrain=file`` too),
+with the rewards, off-map rule and step cap given here (``env.reward.*``, ``env.off_map``,
+``env.max_steps``): it has no map or rewards of its own. ``recording=PATH.rrd`` also writes a Rerun
+recording of its rollout (map, path step by step, the value map per step).
 """
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import hydra
 import torch
@@ -24,6 +31,8 @@ from hopper_rl.oracle import solve
 from hopper_rl.terrain import make_terrain
 from hopper_rl.train.checkpoint import load_checkpoint, terrain_from_state
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
+
+PRETRAINED = Path(__file__).resolve().parent.parent / "checkpoints" / "pretrained.pt"
 
 
 def _network(ckpt: dict, terrain_size: int, obs_dim: int) -> tuple[DictConfig, torch.nn.Module]:
@@ -47,9 +56,43 @@ def _network(ckpt: dict, terrain_size: int, obs_dim: int) -> tuple[DictConfig, t
     return trained, qnet
 
 
+def evaluate_planner(cfg: DictConfig, path: Path) -> dict:
+    """A planner checkpoint on the composed terrain, with the command line's rewards."""
+    from hopper_rl.agents.planner import load_planner
+    from hopper_rl.env.hopper_env import HopperEnv
+    from hopper_rl.train.planner_eval import planner_q_table
+
+    planner, _ = load_planner(path)
+    terrain = make_terrain(cfg.terrain)
+    rewards, off_map = make_rewards(cfg.env.reward), str(cfg.env.off_map)
+    env = HopperEnv(terrain, num_envs=1, rewards=rewards, off_map=off_map, observation="index",
+                    max_steps=int(cfg.env.max_steps))
+    greedy = greedy_rollout(planner_q_table(planner, terrain, rewards, off_map), env, 1.0)
+    from hopper_rl.oracle import build_model, min_energy_path
+
+    best = min_energy_path(build_model(terrain, rewards, off_map))  # the objective it plans for (γ = 1)
+    oracle = None if best is None else {
+        "min_energy": best.energy, "min_energy_steps": best.steps, "path": [list(c) for c in best.path]}
+    optimal = bool(oracle and greedy.reached and abs(greedy.energy - oracle["min_energy"]) < 1e-9)
+    if cfg.get("recording"):
+        from hopper_rl.record.planner_recording import record_rollout
+
+        record_rollout(Path(str(cfg.recording)), planner, terrain, greedy.path, rewards, off_map,
+                       oracle_path=None if best is None else best.path)
+    return {"terrain": terrain.name, "size": [terrain.width, terrain.height], "checkpoint": str(path),
+            "greedy": greedy.to_json(), "optimal": optimal, "oracle": oracle}
+
+
 def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
     if not cfg.checkpoint:
         raise HopperError("give the checkpoint to evaluate: checkpoint=RUN_DIR/checkpoint.pt")
+    path = PRETRAINED if str(cfg.checkpoint) == "pretrained" else Path(str(cfg.checkpoint))
+    from hopper_rl.agents.planner import is_planner_file
+
+    if is_planner_file(path):
+        return evaluate_planner(cfg, path)
+    if str(cfg.checkpoint) == "pretrained":
+        raise HopperError(f"the committed planner {path} is missing or not a planner checkpoint")
     ckpt = load_checkpoint(cfg.checkpoint)
     terrain = make_terrain(cfg.terrain) if terrain_overridden else terrain_from_state(ckpt["terrain"])
     try:

@@ -93,13 +93,13 @@ class HopperEnv(EnvBase):
         self.steps = torch.zeros(num_envs, dtype=torch.int64, device=dev)
         self.rng = torch.Generator(device=dev)
         self.rng.manual_seed(0 if seed is None else int(seed))
-        self._make_specs(num_envs, obs.shape[1])
+        self._make_specs(num_envs, tuple(obs.shape[1:]))  # (D,), or (C, H, W) for a map
 
-    def _make_specs(self, n: int, obs_dim: int) -> None:
+    def _make_specs(self, n: int, obs_shape: tuple[int, ...]) -> None:
         h, w = self.terrain.height, self.terrain.width
         shape = torch.Size([n])
         self.observation_spec = Composite(
-            observation=Unbounded((n, obs_dim), dtype=torch.float32, device=self.device),
+            observation=Unbounded((n, *obs_shape), dtype=torch.float32, device=self.device),
             cell=Bounded(
                 low=torch.zeros(n, 2, dtype=torch.int64),
                 high=torch.tensor([w - 1, h - 1]).expand(n, 2).clone(),

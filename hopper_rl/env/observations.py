@@ -18,6 +18,12 @@ gather. Encodings:
   ``[-2, 2]`` and halved (a difference of 2 is already a hazard; off-map cells read as 2), plus the
   rover's position and the offset to the goal, both scaled by the map size. Depends only on local
   shape and the goal direction, so a policy trained on one map can be run on another.
+- ``map``: the whole level map as an image ``(4, H + 2, W + 2)`` with a one-cell border that is
+  off the map: channel 0 the level relative to the rover's level (0 off the map), channel 1 the
+  off-map mask, channel 2 the rover's cell, channel 3 the target's cell (one-hot). It carries the
+  terrain, so a planner network (``hopper_rl.agents.planner``) can plan on a map it never saw, of
+  any size. The table holds one image per cell (``S * 4 * (H+2) * (W+2)`` floats: 45 MB at
+  40 x 40); :func:`map_observation` builds one image for one cell.
 """
 
 from __future__ import annotations
@@ -27,7 +33,8 @@ import numpy as np
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 
-OBSERVATIONS = ("vertices", "onehot", "patch", "index", "rectangle", "relative")
+OBSERVATIONS = ("vertices", "onehot", "patch", "index", "map", "rectangle", "relative")
+MAP_CHANNELS = ("level", "off_map", "rover", "target")
 
 
 def _vertices(terrain: Terrain) -> np.ndarray:
@@ -71,8 +78,35 @@ def _patch(terrain: Terrain, radius: int) -> np.ndarray:
     return np.concatenate([diffs, position], axis=1)
 
 
+def map_observation(levels: np.ndarray, cell: tuple[int, int], goal: tuple[int, int]) -> np.ndarray:
+    """The ``map`` observation ``(4, H + 2, W + 2)`` float32 of a rover at ``cell`` (``[x, y]``)."""
+    levels = np.asarray(levels)
+    h, w = levels.shape
+    x, y = cell
+    obs = np.zeros((len(MAP_CHANNELS), h + 2, w + 2), dtype=np.float32)
+    obs[0, 1:-1, 1:-1] = levels - levels[y, x]
+    obs[1] = 1.0
+    obs[1, 1:-1, 1:-1] = 0.0
+    obs[2, y + 1, x + 1] = 1.0
+    obs[3, goal[1] + 1, goal[0] + 1] = 1.0
+    return obs
+
+
+def _map(terrain: Terrain) -> np.ndarray:
+    h, w = terrain.levels.shape
+    base = map_observation(terrain.levels, (0, 0), terrain.goal)
+    table = np.repeat(base[None], h * w, axis=0)
+    flat_levels = terrain.levels.reshape(-1).astype(np.float32)
+    table[:, 0, 1:-1, 1:-1] = terrain.levels[None].astype(np.float32) - flat_levels[:, None, None]
+    table[:, 2] = 0.0
+    ys, xs = np.divmod(np.arange(h * w), w)
+    table[np.arange(h * w), 2, ys + 1, xs + 1] = 1.0
+    return table
+
+
 def observation_table(terrain: Terrain, kind: str = "vertices", patch_radius: int = 2) -> np.ndarray:
-    """The ``(H * W, D)`` float32 table of observations for every cell."""
+    """The ``(H * W, D)`` float32 table of observations for every cell (``(H * W, 4, H+2, W+2)``
+    for ``map``)."""
     if kind == "vertices":
         table = _vertices(terrain)
     elif kind == "rectangle":
@@ -87,6 +121,8 @@ def observation_table(terrain: Terrain, kind: str = "vertices", patch_radius: in
         if patch_radius < 1:
             raise HopperError(f"env.patch_radius must be >= 1, got {patch_radius}")
         table = _patch(terrain, patch_radius)
+    elif kind == "map":
+        table = _map(terrain)
     else:
         raise HopperError(f"env.observation must be one of {OBSERVATIONS}, got {kind!r}")
     return table.astype(np.float32)
