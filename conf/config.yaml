@@ -63,3 +63,9 @@ hydra:
   callbacks:
     sweep_report:             # a sweep reports its jobs that failed on bad input, and exits 2 if any did
       _target_: hopper_rl.run.SweepReport
+    # Hydra calls on_multirun_end in reverse order: the bar stops, the end screen is printed, then
+    # sweep_report's errors and exit status come last.
+    sweep_summary:            # one end screen for the sweep's jobs (every launcher)
+      _target_: hopper_rl.sweep_progress.SweepSummary
+    sweep_progress:           # one bar for all jobs' frames, with ETA (basic and joblib launchers)
+      _target_: hopper_rl.sweep_progress.SweepProgress

@@ -83,6 +83,8 @@ def main(cfg: DictConfig) -> dict | None:
     run_dir = Path(hc.runtime.output_dir)
     run_name = hc.job.override_dirname or "default"
     multirun = hc.mode == RunMode.MULTIRUN
+    if multirun and os.environ.get("HOPPER_SWEEP_PROGRESS") == "1":
+        cfg.progress = False  # the sweep's one bar (hopper_rl/sweep_progress.py) stands for every job's own
     if multirun:
         (run_dir / FAILED).unlink(missing_ok=True)  # from an earlier try of this sweep
         (run_dir / INTERRUPTED).unlink(missing_ok=True)

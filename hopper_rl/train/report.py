@@ -28,3 +28,89 @@ def format_summary(s: dict, run_dir: Path) -> str:
         f"  outputs in {run_dir}",
     ]
     return "\n".join(lines)
+
+
+# Jiang et al. 2020, Table 3: terrain B with k % of its cells perturbed (one run each, an i7 at
+# 2.2 GHz). The same numbers as analysis/table.py's PAPER_TABLE3, which the package cannot import.
+PAPER_TABLE3 = {1: {"frames": 123982, "seconds": 261, "episode": 4296},
+                2: {"frames": 109978, "seconds": 236, "episode": 4720},
+                3: {"frames": 116895, "seconds": 240, "episode": 6238},
+                4: {"frames": 180504, "seconds": 450, "episode": 7665}}
+
+
+def _read_json(path: Path) -> dict | None:
+    import json
+
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the working directory when it lies below it (shorter commands)."""
+    import os
+
+    try:
+        return os.path.relpath(path) if Path(path).resolve().is_relative_to(Path.cwd()) else str(path)
+    except ValueError:
+        return str(path)
+
+
+def format_sweep_summary(job_dirs: list[Path], sweep_dir: Path) -> str:
+    """The end screen of a sweep: what was trained, every job against the exact optimum and (for
+    Table 3's experiments) the paper, where the recordings are, and the command that shows them."""
+    import re
+    import sys
+
+    rows, done = [], []
+    for d in job_dirs:
+        s = _read_json(d / "summary.json")
+        if s is not None:
+            done.append(s)
+            fs = s["first_success"]
+            g = s["greedy"]
+            verdict = "OPTIMAL" if s["optimal"] else ("reaches, not optimal" if g["reached"] else "does not reach")
+            gap = "" if g["energy"] is None else f" (+{g['energy'] - s['oracle']['min_energy']:.3g})"
+            rows.append(f"  {d.name:>4}  {s['seed']:>4}  {s['frames']:>8}  "
+                        f"{'never' if fs is None else 'frame ' + str(fs['frames']):>14}  {verdict:<20}  "
+                        f"{_fmt(g['energy'])}{gap if g['energy'] is not None and not s['optimal'] else ''}")
+            continue
+        failed, interrupted = _read_json(d / "failed.json"), _read_json(d / "interrupted.json")
+        why = (f"failed: {failed['error']}" if failed else
+               f"interrupted at frame {interrupted['frames']} (resume=true continues it)" if interrupted else
+               "no summary.json (crashed, killed or still running)")
+        rows.append(f"  {d.name:>4}  {'':>4}  {'':>8}  {'':>14}  {why}")
+    lines = [f"hopper_rl sweep: {len(job_dirs)} job(s) in {_shown(sweep_dir)}"]
+    if done:
+        what = sorted({f"{s['agent']} / {s['replay']} replay on {s['terrain']}" for s in done})
+        lines.append("  trained   : " + "; ".join(what))
+        oracles = sorted({(s["terrain"], s["oracle"]["min_energy"], s["oracle"]["min_energy_steps"]) for s in done})
+        lines += [f"  optimum   : {t}: min energy {e} in {n} steps (exact, from the oracle)" for t, e, n in oracles]
+        for t in sorted({s["terrain"] for s in done}):
+            m = re.fullmatch(r"B\+(\d)%", t)
+            if m and int(m.group(1)) in PAPER_TABLE3:
+                p = PAPER_TABLE3[int(m.group(1))]
+                lines.append(f"  the paper : {t}, its agent, one run: first success at frame {p['frames']} "
+                             f"({p['seconds']} s), path converged at episode {p['episode']} (Table 3)")
+    lines.append(f"  {'job':>4}  {'seed':>4}  {'frames':>8}  {'first success':>14}  {'greedy path':<20}  energy")
+    lines += rows
+    if done:
+        reached = sum(s["greedy"]["reached"] for s in done)
+        optimal = sum(s["optimal"] for s in done)
+        first = [s["first_success"]["frames"] for s in done if s["first_success"]]
+        lines.append(f"  outcome   : {reached} of {len(done)} finished job(s) have a greedy path to the goal, "
+                     f"{optimal} of them min-energy optimal; {len(first)} of {len(done)} reached the goal in training"
+                     + (f" (first at frame {min(first)})" if first else ""))
+        budget = max(s["frames"] for s in done)
+        paper = [PAPER_TABLE3[int(m.group(1))]["frames"] for s in done
+                 if (m := re.fullmatch(r"B\+(\d)%", s["terrain"])) and int(m.group(1)) in PAPER_TABLE3]
+        if paper and not reached and budget < min(paper):
+            lines.append(f"              expected at {budget} frames: the paper's agent first reached this goal at "
+                         f"frame {min(paper)}, {min(paper) / budget:.1f}x this budget "
+                         f"(more: collector.total_frames=200000)")
+    py = _shown(Path(sys.executable))
+    lines.append(f"  recordings: {_shown(sweep_dir)}/<job>/recording.rrd, one per job")
+    lines.append(f"  all jobs in one view: {py} -m analysis.view {_shown(sweep_dir)}   "
+                 f"(writes {_shown(sweep_dir)}/sweep.rrd and prints the command that opens it)")
+    return "\n".join(lines)
