@@ -5,9 +5,10 @@ on a latitude/longitude grid (``sites.lat_step``, ``sites.lon_step`` degrees) wi
 default window and bouncing height (or ``terrain.window`` / ``terrain.l`` when set), each
 converted by §2.1; start and goal are the ends of the window's longest route (see
 :func:`hopper_rl.terrain.body.longest_route_ends`) and the oracle's min-energy path between them is
-computed. Every window whose optimal route has at least ``sites.min_steps`` steps is printed as
-one JSON line ``{"body", "site", "window_m", "l_m", "start", "goal", "steps", "energy", "moves",
-"hazard_share", "levels"}``; a last line per body counts windows scanned and found. Then, e.g.::
+computed. Every window whose optimal route has at least ``sites.min_steps`` steps is printed,
+roughest (highest hazard share) first, as one JSON line ``{"body", "site", "window_m", "l_m",
+"start", "goal", "steps", "energy", "moves", "hazard_share", "levels"}``; a last line per body
+counts windows scanned and found. Then, e.g.::
 
     python -m hopper_rl.plan terrain=body terrain.body=67P terrain.site=[30,-120]
 """
@@ -82,11 +83,13 @@ def main(cfg: DictConfig) -> None:
     rows = scan(cfg)
     for body in _bodies(cfg.sites.bodies):
         mine = [r for r in rows if r["body"] == body]
-        for r in mine:
-            if r.pop("found"):
-                print(json.dumps(r))
-        found = sum(1 for r in mine if r["steps"] >= int(cfg.sites.min_steps))
-        print(json.dumps({"body": body, "windows_with_route": len(mine), "found": found,
+        found = [r for r in mine if r.pop("found")]
+        # roughest first: with start and goal at the ends of the longest route, most windows have a
+        # long one; the hazard share tells the interesting ones apart
+        found.sort(key=lambda r: (-r["hazard_share"], -r["steps"]))
+        for r in found:
+            print(json.dumps(r))
+        print(json.dumps({"body": body, "windows_with_route": len(mine), "found": len(found),
                           "min_steps": int(cfg.sites.min_steps)}))
     sys.stdout.flush()
 
