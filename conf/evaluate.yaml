@@ -9,6 +9,8 @@ defaults:
 
 checkpoint: null     # RUN_DIR/checkpoint.pt, a planner checkpoint, or `pretrained` (checkpoints/pretrained.pt)
 recording: null      # planner checkpoints: PATH.rrd, a Rerun recording of the rollout
+slip: null           # score the greedy policy under this slip (Eq. 3); null: the checkpoint's env.slip
+slip_episodes: 2000  # Monte-Carlo rollouts for that score
 
 hydra:
   output_subdir: null

@@ -3,7 +3,11 @@
 The network and the environment settings (observation, rewards, off-map rule, step cap) come
 from the checkpoint. The terrain is the checkpoint's own unless the command line overrides any
 ``terrain`` key, e.g. ``terrain=B terrain.perturb.percent=3`` to test a pre-trained policy on a
-perturbed map. Prints JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}}``.
+perturbed map. Prints JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}}``. With
+stochastic transitions (the checkpoint's ``env.slip``, or ``slip=p`` here) it adds
+``"stochastic"``: the greedy policy's exact success probability, expected energy, steps and return
+under slip, a Monte-Carlo estimate of them (``slip_episodes`` rollouts) and the slip-aware
+optimum's (:func:`hopper_rl.oracle.stochastic.score_policy`).
 
 A planner checkpoint (``python -m hopper_rl.pretrain``; ``checkpoint=pretrained`` is the committed
 ``checkpoints/pretrained.pt``) plans on the composed terrain, of any size (``terrain=file`` too),
@@ -109,13 +113,24 @@ def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
         )
     trained, qnet = _network(ckpt, terrain.levels.size, env.observations.shape[1])
     gamma = float(trained.agent.gamma)
-    greedy = greedy_rollout(greedy_q_table(qnet, env), env, gamma)
+    q_table = greedy_q_table(qnet, env)
+    greedy = greedy_rollout(q_table, env, gamma)
     plan = solve(terrain, make_rewards(trained.env.reward), gamma, str(trained.env.off_map))
     oracle = None if not plan.reachable else {
         "min_energy": plan.min_energy.energy, "min_energy_steps": plan.min_energy.steps,
         "discounted_optimum": plan.discounted.value}
     optimal = bool(oracle and greedy.reached and abs(greedy.energy - oracle["min_energy"]) < 1e-9)
-    return {"terrain": terrain.name, "greedy": greedy.to_json(), "optimal": optimal, "oracle": oracle}
+    out = {"terrain": terrain.name, "greedy": greedy.to_json(), "optimal": optimal, "oracle": oracle}
+    slip = trained.env.get("slip", 0.0) if cfg.get("slip") is None else cfg.slip
+    if float(slip) != 0.0:  # Eq. 3: the greedy policy scored under slip, exactly and by Monte-Carlo
+        from hopper_rl.oracle import build_model
+        from hopper_rl.oracle.stochastic import greedy_policy, score_policy
+
+        model = build_model(terrain, make_rewards(trained.env.reward), str(trained.env.off_map))
+        out["stochastic"] = score_policy(
+            model, greedy_policy(q_table.detach().numpy()), float(slip), int(trained.env.max_steps), gamma,
+            episodes=int(cfg.slip_episodes), seed=int(cfg.seed))
+    return out
 
 
 @hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")

@@ -197,3 +197,53 @@ def test_plan_prints_the_stochastic_oracle_only_with_slip(tmp_path):
     # the slip-aware policy is at least as good as replanning with the deterministic optimum
     assert (sto["min_energy"]["optimal_policy"]["expected_return"]
             >= sto["min_energy"]["deterministic_policy"]["expected_return"] - 1e-9)
+
+
+def test_score_a_learned_policy_from_its_q_table():
+    """A Q table's greedy policy (here the slip-aware optimum's own Q, so its argmax may differ from
+    the tie-broken policy only among equal values) is scored exactly and by Monte-Carlo."""
+    model = build_model(SMALL)
+    best = st.value_iteration(model, 0.9, 0.2)
+    policy = st.greedy_policy(best.q)
+    assert np.allclose(best.q[np.arange(len(policy)), policy], best.q.max(axis=1))
+    score = st.score_policy(model, policy, 0.2, max_steps=60, gamma=0.9, episodes=20000, seed=4)
+    exact, mc = score["exact"], score["monte_carlo"]
+    for key in ("success", "energy", "expected_return"):
+        assert _close(exact[key], mc[key], mc["stderr"][key]), key
+    assert score["optimal"]["expected_return"] >= exact["expected_return"] - 1e-9
+    # a worse policy (always 'up') scores worse than the optimum, exactly
+    up = st.score_policy(model, np.zeros(len(policy), dtype=np.int64), 0.2, max_steps=60, gamma=0.9,
+                         episodes=100, seed=0)
+    assert up["exact"]["expected_return"] < score["optimal"]["expected_return"]
+
+
+def test_evaluate_scores_a_trained_greedy_policy_under_slip(tmp_path):
+    """hopper_rl.evaluate adds the stochastic score only under slip, for the checkpoint's own greedy
+    policy: its exact outcome is the oracle's for the network's argmax policy."""
+    from helpers import TINY
+
+    from hopper_rl.evaluate import evaluate
+    from hopper_rl.terrain import make_terrain
+    from hopper_rl.train.loop import train
+
+    small = ["collector.total_frames=120", "agent.learning_starts=40", "eval.every_frames=40"]
+    train(compose_cfg("agent=dqn", "replay=uniform", *TINY, *small, "env.slip=0.3"), tmp_path)
+    ckpt = tmp_path / "checkpoint.pt"
+    plain = evaluate(compose_cfg(f"checkpoint={ckpt}", "slip=0.0", config_name="evaluate"), False)
+    assert "stochastic" not in plain
+    out = evaluate(compose_cfg(f"checkpoint={ckpt}", "slip_episodes=500", config_name="evaluate"), False)
+    sto = out["stochastic"]
+    assert sto["slip"] == 0.3 and sto["monte_carlo"]["episodes"] == 500  # the checkpoint's env.slip
+    cfg = compose_cfg(*TINY)
+    model = build_model(make_terrain(cfg.terrain))
+    # the network's greedy policy, rebuilt from the checkpoint the same way evaluate does
+    from hopper_rl.evaluate import _network
+    from hopper_rl.train.checkpoint import load_checkpoint
+
+    _, qnet = _network(load_checkpoint(ckpt), model.next_state.shape[0], 8)
+    env = HopperEnv(make_terrain(cfg.terrain))
+    policy = st.greedy_policy(qnet(env.observations).detach().numpy())
+    exact = st.evaluate_policy(model, policy, 0.3, int(cfg.env.max_steps), gamma=0.9)
+    assert sto["exact"]["success"] == exact.success and sto["exact"]["energy"] == exact.energy
+    mc = sto["monte_carlo"]
+    assert _close(sto["exact"]["steps"], mc["steps"], mc["stderr"]["steps"])

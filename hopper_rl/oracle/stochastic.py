@@ -301,3 +301,23 @@ def summary(model: Model, gamma: float, slip: float, max_steps: int = 1000) -> d
             "optimal_policy": brief(evaluate_policy(model, disc.policy, slip, max_steps, gamma=gamma)),
         },
     }
+
+
+def greedy_policy(q: np.ndarray) -> np.ndarray:
+    """The greedy policy of a ``(S, 4)`` Q table (first maximum, as ``argmax`` in a rollout)."""
+    return np.asarray(q).argmax(axis=1).astype(np.int64)
+
+
+def score_policy(model: Model, policy: np.ndarray, slip: float, max_steps: int = 1000, gamma: float = 1.0,
+                 episodes: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """A (learned) policy scored under slip: its exact outcome (:func:`evaluate_policy`), a
+    Monte-Carlo estimate of it with standard errors (:func:`monte_carlo`), and the slip-aware
+    optimum's exact outcome for the same objective (``gamma``) beside them."""
+    best = value_iteration(model, gamma, slip)
+    return {
+        "slip": check_slip(slip), "gamma": float(gamma), "max_steps": int(max_steps),
+        "exact": evaluate_policy(model, policy, slip, max_steps, gamma).to_json(),
+        "monte_carlo": monte_carlo(model, slip, episodes, seed, policy=policy, max_steps=max_steps,
+                                   gamma=gamma).to_json(),
+        "optimal": evaluate_policy(model, best.policy, slip, max_steps, gamma).to_json(),
+    }
