@@ -253,3 +253,15 @@ def test_cli_bad_jobs_fail_alone_with_one_line_and_exit_2(tmp_path):
     error = json.loads((tmp_path / "fast" / "0" / "failed.json").read_text())["error"]
     assert "does not support env.num_envs=4" in error
     assert np.array([(tmp_path / "fast" / str(i) / "failed.json").exists() for i in range(2)]).all()
+
+
+def test_the_launcher_plugin_is_found_outside_the_source_checkout(tmp_path):
+    # from another directory the repository is not on sys.path: Hydra must find the plugin through
+    # the installed package (pyproject's packages.find includes the hydra_plugins namespace)
+    import subprocess
+    import sys
+    code = ("from hydra.core.plugins import Plugins; from hydra.plugins.launcher import Launcher; "
+            "print(sorted(p.__name__ for p in Plugins.instance().discover(Launcher)))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "VectorizedLauncher" in r.stdout
