@@ -390,6 +390,11 @@ RESUME_CASES = {
     "fast, uniform, interrupted twice": (["agent=fast", *FAST_SMALL, "eval.stop_when_stable=0"], (signal.SIGINT,), 2),
     "fast, prioritized, SIGTERM": (["agent=fast", "replay=prioritized", *FAST_SMALL, "eval.stop_when_stable=0"],
                                    (signal.SIGTERM,), 1),
+    # issue 11's readings: the segment sampler's trees and generator, the env's slip draws
+    "paper readings (segments, slip, Eq. 14 head, layers per level), SIGINT": (
+        ["agent=double_dueling", "replay=prioritized", "replay.sampling=segments", "env.slip=0.2",
+         "agent.dueling_form=paper", "agent.layers_per_levels=2", "env.observation=relative", *PAPER_SMALL],
+        (signal.SIGINT,), 1),
 }
 
 
