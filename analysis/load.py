@@ -21,10 +21,14 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from hopper_rl.config import changes_learning
 from hopper_rl.errors import HopperError
 
-# Overrides that change how a run is logged, not what it learns: they do not split conditions.
-NON_CONDITION_KEYS = {"seed", "progress", "record.mode", "record.path", "checkpoint.every_frames", "threads"}
+
+def splits_conditions(key: str) -> bool:
+    """Overrides that change how a run is logged, not what it learns (hopper_rl.config's one list),
+    and the seed (the replicate) do not split conditions."""
+    return key != "seed" and changes_learning(key)
 
 
 @dataclass
@@ -112,7 +116,7 @@ def override_key(override: str) -> str:
 def condition_overrides(overrides: list[str]) -> list[str]:
     """The overrides that change what a run learns: not the seed, logging or Hydra's own keys."""
     return [o for o in overrides
-            if override_key(o) not in NON_CONDITION_KEYS and not override_key(o).startswith("hydra")]
+            if splits_conditions(override_key(o)) and not override_key(o).startswith("hydra")]
 
 
 def condition_of(overrides: list[str]) -> str:
@@ -249,10 +253,9 @@ def config_differences(runs: list[Run]) -> list[str]:
     runs splits one "condition" into two; the report says so instead of averaging them."""
     flat = [_flatten(OmegaConf.to_container(r.config, resolve=False)) for r in runs]
     keys = set().union(*flat) if flat else set()
-    skip = tuple(f"{k}." for k in ("record", "checkpoint")) + ("seed", "progress", "threads")
     diffs = []
     for key in sorted(keys):
-        if key.startswith(skip) or key in skip:
+        if not splits_conditions(key):
             continue
         values = {repr(f.get(key, "<unset>")) for f in flat}
         if len(values) > 1:

@@ -1,50 +1,64 @@
-"""Frames/s of the TorchRL pipeline (``hopper_rl.train.loop.train``) against a bare plain-torch loop
-doing the same environment steps and learning steps (not a test).
+"""Frames/s of the paper's agent through the TorchRL pipeline (``hopper_rl.train.loop.train``), against
+Stable-Baselines3's DQN and a bare plain-torch loop, back to back in one run (not a test).
 
-The bare loop uses the same tables, network, optimiser, minibatch size, updates per batch and
-target copies, with a plain tensor ring buffer and uniform sampling; it computes the same Double-
-or plain-DQN target. So the difference is what TorchRL's Collector, TensorDict replay buffer,
-DQNLoss (functional parameter swaps) and EGreedy module cost on top. Uniform replay only: the bare
-loop has no sum tree.
+Everything uses the paper's settings (Table 2: batch 32, memory 20 000, RMSprop 0.0025, 8-15-15-4
+ReLU net, one rover, one update per frame, target copy every 300 steps) on the discrete map, one
+torch thread, ``--frames`` frames per measurement, ``--repeats`` rounds; each row is the median.
 
-    python benchmarks/pipeline_overhead.py [--frames 20000] [--out benchmarks/results/pipeline_overhead.md]
+- ``paper agent, PER``: Double + Dueling + prioritized replay (the paper's full agent) via train().
+- ``paper agent, uniform``: the same with uniform replay: the pipeline the bare loop mirrors.
+- ``bare loop, uniform``: the same environment tables, network, optimiser, minibatch, Double DQN
+  target and target copies, with a plain tensor ring buffer and uniform sampling (no sum tree).
+- ``SB3 DQN``: ``benchmarks/peers/sb3_dqn.py``'s DQN with the paper's settings (uniform replay; SB3
+  has no prioritized replay) on the Gymnasium version of the same MDP.
+- ``TorchRL DQNTrainer``: ``torchrl.trainers.algorithms.DQNTrainer`` driving the same collector,
+  loss, replay memory, optimiser, target updater and ε module (the loop the issue asked us to
+  evaluate), PER.
+- recording on/off: train() with ``record.mode=save`` against ``off`` (paper agent, PER).
+
+    python benchmarks/pipeline_overhead.py [--frames 3000] [--repeats 3] [--out benchmarks/results/pipeline_overhead.md]
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import os
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT))
 
 from helpers import compose_cfg  # noqa: E402
 
-from hopper_rl.agents import make_optimizer, make_qnet  # noqa: E402
+from hopper_rl.agents import make_qnet  # noqa: E402
 from hopper_rl.agents.loss import OPTIMIZERS  # noqa: E402
 from hopper_rl.env import make_env  # noqa: E402
 from hopper_rl.terrain import make_terrain  # noqa: E402
+from hopper_rl.train.build import build, make_collector  # noqa: E402
+from hopper_rl.train.inputs import prepare  # noqa: E402
 from hopper_rl.train.loop import train  # noqa: E402
 
-CONFIGS = {
-    "paper agent, uniform replay (1 rover, 1 update per frame)": ["agent=double_dueling", "replay=uniform"],
-    "agent=fast (256 rovers, 8 updates of 1024 per batch)": ["agent=fast", "eval.stop_when_stable=0"],
-}
+PAPER = ["agent=double_dueling", "eval.every_frames=1000"]
 
 
-def bare_loop(cfg, frames: int) -> float:
-    """frames/s of the same work without TorchRL."""
+def bare_loop(frames: int) -> float:
+    """frames/s of the same work without TorchRL (uniform replay)."""
+    cfg = compose_cfg(*PAPER, "replay=uniform")
     torch.manual_seed(0)
     terrain = make_terrain(cfg.terrain)
     env = make_env(cfg.env, terrain, seed=0)
     a = cfg.agent
-    n, obs_table = env.batch_size[0], env.observations
+    obs_table = env.observations
     qnet = make_qnet(a, obs_table.shape[1], terrain.levels.size)
     target = copy.deepcopy(qnet)
     opt = OPTIMIZERS[a.optimizer](qnet.parameters(), lr=float(a.lr))
@@ -53,79 +67,129 @@ def bare_loop(cfg, frames: int) -> float:
     buf_a, buf_n = torch.zeros_like(buf_s), torch.zeros_like(buf_s)
     buf_r, buf_t = torch.zeros(size), torch.zeros(size, dtype=torch.bool)
     ptr, filled, updates = 0, 0, 0
-    state = env._draw_starts(n)
-    steps = torch.zeros(n, dtype=torch.long)
+    start = terrain.index(terrain.start)
+    state = torch.tensor([start])
+    steps = torch.zeros(1, dtype=torch.long)
     t0 = time.perf_counter()
-    done_frames = 0
-    while done_frames < frames:
+    for _ in range(frames):
         eps = max(float(a.eps_end), 1.0 - (1.0 - float(a.eps_end)) * updates / int(a.eps_anneal_steps))
         with torch.no_grad():
             act = qnet(obs_table[state]).argmax(-1)
-        explore = torch.rand(n) < eps
-        act = torch.where(explore, torch.randint(4, (n,)), act)
+        if torch.rand(()) < eps:
+            act = torch.randint(4, (1,))
         nxt, rew, term = env.transition(state, act)
-        idx = (torch.arange(n) + ptr) % size
-        buf_s[idx], buf_a[idx], buf_n[idx], buf_r[idx], buf_t[idx] = state, act, nxt, rew, term
-        ptr, filled = (ptr + n) % size, min(size, filled + n)
+        buf_s[ptr], buf_a[ptr], buf_n[ptr], buf_r[ptr], buf_t[ptr] = state, act, nxt, rew, term
+        ptr, filled = (ptr + 1) % size, min(size, filled + 1)
         steps += 1
         done = term | (steps >= env.max_steps)
-        state = torch.where(done, env._draw_starts(n), nxt)
+        state = torch.where(done, start, nxt)
         steps = torch.where(done, 0, steps)
-        done_frames += n
         if filled >= max(int(a.learning_starts), batch):
-            for _ in range(int(a.updates_per_batch)):
-                j = torch.randint(filled, (batch,))
-                s, ac, ns, r, t = buf_s[j], buf_a[j], buf_n[j], buf_r[j], buf_t[j]
-                q = qnet(obs_table[s]).gather(-1, ac.unsqueeze(-1)).squeeze(-1)
-                with torch.no_grad():
-                    qn = target(obs_table[ns])
-                    choose = qnet(obs_table[ns]) if a.double else qn
-                    y = r + gamma * (~t).float() * qn.gather(-1, choose.argmax(-1, keepdim=True)).squeeze(-1)
-                loss = (q - y).pow(2).sum() if a.get("loss_reduction", "mean") == "sum" else (q - y).pow(2).mean()
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                updates += 1
-                if updates % int(a.target_update_interval) == 0:
-                    target.load_state_dict(qnet.state_dict())
-    return done_frames / (time.perf_counter() - t0)
+            j = torch.randint(filled, (batch,))
+            s, ac, ns, r, t = buf_s[j], buf_a[j], buf_n[j], buf_r[j], buf_t[j]
+            q = qnet(obs_table[s]).gather(-1, ac.unsqueeze(-1)).squeeze(-1)
+            with torch.no_grad():
+                qn = target(obs_table[ns])
+                choose = qnet(obs_table[ns])
+                y = r + gamma * (~t).float() * qn.gather(-1, choose.argmax(-1, keepdim=True)).squeeze(-1)
+            loss = (q - y).pow(2).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            updates += 1
+            if updates % int(a.target_update_interval) == 0:
+                target.load_state_dict(qnet.state_dict())
+    return frames / (time.perf_counter() - t0)
 
 
-def torchrl_loop(cfg) -> float:
+def pipeline(frames: int, *overrides: str) -> float:
+    cfg = compose_cfg(*PAPER, f"collector.total_frames={frames}", *overrides)
     with tempfile.TemporaryDirectory() as tmp:
-        s = train(cfg, Path(tmp))
-    return s["frames_per_second"]
+        return train(cfg, Path(tmp))["frames_per_second"]
+
+
+def sb3(frames: int) -> float:
+    from benchmarks.peers.gym_env import HopperGymEnv
+    from benchmarks.peers.sb3_dqn import make_dqn
+
+    model = make_dqn(HopperGymEnv(make_terrain(compose_cfg().terrain)), 0, frames)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=frames, progress_bar=False)
+    return frames / (time.perf_counter() - t0)
+
+
+def dqn_trainer(frames: int) -> float:
+    """TorchRL's DQNTrainer over our parts (PER; its own hooks extend, sample and update priorities)."""
+    from torchrl.trainers.algorithms import DQNTrainer
+
+    cfg = compose_cfg(*PAPER, "replay=prioritized", f"collector.total_frames={frames}")
+    torch.manual_seed(0)
+    parts = build(cfg, prepare(cfg))
+    collector = make_collector(parts, frames)
+    trainer = DQNTrainer(collector=collector, total_frames=frames, frame_skip=1, optim_steps_per_batch=1,
+                         loss_module=parts.loss, optimizer=parts.optim, logger=None, clip_grad_norm=False,
+                         progress_bar=False, seed=0, save_trainer_interval=10**9, log_interval=10**9,
+                         replay_buffer=parts.buffer, batch_size=int(cfg.agent.batch_size), enable_logging=False,
+                         log_rewards=False, target_net_updater=parts.target_updater, greedy_module=parts.explore)
+    t0 = time.perf_counter()
+    trainer.train()
+    fps = frames / (time.perf_counter() - t0)
+    collector.shutdown()
+    return fps
+
+
+def median_of(repeats: int, runs: dict[str, Callable[[], float]]) -> dict[str, float]:
+    """Round-robin: each round runs every measurement once, so load changes hit all alike."""
+    values: dict[str, list[float]] = {k: [] for k in runs}
+    for r in range(repeats):
+        for name, run in runs.items():
+            values[name].append(run())
+            print(f"round {r + 1}: {name}: {values[name][-1]:,.0f} frames/s", flush=True)
+    return {k: statistics.median(v) for k, v in values.items()}
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--frames", type=int, default=20000)
+    p.add_argument("--frames", type=int, default=3000)
+    p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--recording-out", type=Path, default=None)
     args = p.parse_args()
     torch.set_num_threads(1)
-    _ = make_optimizer  # the pipeline's optimiser factory; the bare loop uses the same classes
-    lines = ["| configuration | TorchRL pipeline frames/s | bare loop frames/s | TorchRL time per frame / bare |",
-             "|---|---:|---:|---:|"]
-    for name, overrides in CONFIGS.items():
-        cfg = compose_cfg(*overrides, f"collector.total_frames={args.frames}", "eval.every_frames=100000000")
-        ours = torchrl_loop(cfg)
-        bare = bare_loop(cfg, args.frames)
-        lines.append(f"| {name} | {ours:,.0f} | {bare:,.0f} | {bare / ours:.2f}x |")
-        print(lines[-1], flush=True)
-    # The paper's full configuration (prioritized replay, no bare equivalent) and torch's threads
-    faithful = ["agent=double_dueling", "replay=prioritized"]
-    lines += ["", "| paper's configuration (Double + Dueling + PER, 1 rover) | frames/s |", "|---|---:|"]
-    for threads in (1, 2):
-        torch.set_num_threads(threads)
-        cfg = compose_cfg(*faithful, f"collector.total_frames={args.frames}", "eval.every_frames=1000")
-        lines.append(f"| torch threads = {threads} | {torchrl_loop(cfg):,.0f} |")
-        print(lines[-1], flush=True)
-    torch.set_num_threads(1)
-    text = "\n".join(lines)
+    n = args.frames
+    load_before = os.getloadavg()
+    fps = median_of(args.repeats, {
+        "paper agent, PER": lambda: pipeline(n, "replay=prioritized", "record.mode=off"),
+        "paper agent, uniform": lambda: pipeline(n, "replay=uniform", "record.mode=off"),
+        "bare loop, uniform": lambda: bare_loop(n),
+        "SB3 DQN": lambda: sb3(n),
+        "TorchRL DQNTrainer, PER": lambda: dqn_trainer(n),
+        "paper agent, PER, recording on": lambda: pipeline(n, "replay=prioritized", "record.mode=save"),
+    })
+    load_after = os.getloadavg()
+    uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    when = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
+    head = (f"Measured {when} with `python benchmarks/pipeline_overhead.py "
+            f"--frames {n} --repeats {args.repeats}`: {n} frames per measurement, {args.repeats} rounds "
+            f"(each round runs every row once, back to back), median shown; 1 torch thread, {os.cpu_count()} cores. "
+            f"Load average (1 min) {load_before[0]:.1f} before, {load_after[0]:.1f} after (`uptime`: {uptime}); "
+            f"the machine was shared with other jobs, so absolute numbers are low and only the ratios "
+            f"within this run compare.\n")
+    sb3_fps, bare = fps["SB3 DQN"], fps["bare loop, uniform"]
+    rows = ["| configuration | frames/s | vs SB3 DQN | time per frame / bare loop |", "|---|---:|---:|---:|"]
+    names = ("paper agent, PER", "paper agent, uniform", "bare loop, uniform", "SB3 DQN", "TorchRL DQNTrainer, PER")
+    for name in names:
+        rows.append(f"| {name} | {fps[name]:,.0f} | {fps[name] / sb3_fps:.2f}x | {bare / fps[name]:.2f}x |")
+    table = "\n".join(rows)
+    print(table)
+    off, on = fps["paper agent, PER"], fps["paper agent, PER, recording on"]
+    rec = (f"| record.mode | frames/s |\n|---|---:|\n| off | {off:,.0f} |\n| save | {on:,.0f} |\n\n"
+           f"Recording costs {100 * (off / on - 1):+.1f} % time per frame (median of {args.repeats} rounds).")
+    print(rec)
     if args.out:
-        args.out.write_text(f"# TorchRL pipeline against a bare loop\n\nMeasured {time.strftime('%Y-%m-%d')}, "
-                            f"{args.frames} frames each, 1 torch thread.\n\n{text}\n")
-    print(text)
+        args.out.write_text(f"# The paper's agent: TorchRL pipeline, SB3 DQN, bare loop\n\n{head}\n{table}\n")
+    if args.recording_out:
+        args.recording_out.write_text(f"# Recording on/off, the paper's configuration\n\n{head}\n{rec}\n")
 
 
 if __name__ == "__main__":

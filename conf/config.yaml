@@ -7,7 +7,6 @@ defaults:
 
 seed: 0
 threads: 1          # torch threads; 1 is ~18x faster than 2 for these tiny networks on 2 cores
-device: cpu
 
 env:
   num_envs: 1               # rovers stepped together (the paper: 1)

@@ -104,3 +104,34 @@ def test_bad_settings_fail_fast(tmp_path, override, message):
     lines = r.stderr.strip().splitlines()
     assert lines[-1].startswith("error: ") and message in lines[-1] and "Traceback" not in r.stderr
     assert not (tmp_path / "summary.json").exists()
+
+
+def test_checked_names_agree_with_the_factories():
+    # inputs.py spells the factories' names without importing torch; they must not drift apart
+    from hopper_rl.agents.loss import OPTIMIZERS
+    from hopper_rl.agents.networks import ACTIVATIONS
+    from hopper_rl.env.hopper_env import START_MODES
+    from hopper_rl.train import inputs
+
+    assert sorted(inputs.OPTIMIZER_NAMES) == sorted(OPTIMIZERS)
+    assert sorted(inputs.ACTIVATION_NAMES) == sorted(ACTIVATIONS)
+    assert inputs.START_MODES == START_MODES
+
+
+@pytest.mark.parametrize("override,message", [
+    ("agent.optimizer=lbfgs", "agent.optimizer must be one of"),
+    ("agent.activation=gelu", "agent.activation must be one of"),
+    ("agent.loss_reduction=max", "agent.loss_reduction must be one of"),
+    ("agent.hidden=[]", "at least one layer size for a dueling head"),
+    ("agent.table=true", "agent.table needs env.observation=index"),
+    ("agent.learning_reward={move_scale:0,step_cost:0,goal:0,hazard:-1}", "move_scale must be > 0"),
+])
+def test_agent_settings_are_checked_before_training(override, message):
+    from helpers import compose_cfg
+
+    from hopper_rl.errors import HopperError
+    from hopper_rl.train.inputs import validate
+
+    with pytest.raises(HopperError) as err:
+        validate(compose_cfg(*TINY, override))
+    assert message in str(err.value)

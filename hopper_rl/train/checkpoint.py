@@ -23,15 +23,16 @@ import numpy as np
 import torch
 from torchrl.data import TensorDictReplayBuffer
 
+from hopper_rl.config import NOT_LEARNING_KEYS, changes_learning
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 
 FORMAT = "hopper_rl.checkpoint/1"
 # Keys a checkpoint must hold, with their types, for evaluate (and resume) to use it.
 REQUIRED: dict[str, type | tuple[type, ...]] = {"config": dict, "qnet": Mapping, "obs_dim": int, "terrain": dict}
-# Settings that may change between an interrupted run and its resume: they do not change what is
-# learned (how it is shown, recorded or checkpointed, and the CPU threads).
-RESUMABLE_CHANGES = ("resume", "progress", "threads", "record", "checkpoint")
+# Settings that may change between an interrupted run and its resume: those that do not change what
+# is learned (how it is shown, recorded or checkpointed, and the CPU threads).
+RESUMABLE_CHANGES = NOT_LEARNING_KEYS
 
 
 def atomic_save(obj: Any, path: Path) -> None:
@@ -147,7 +148,7 @@ def config_changes(trained: Mapping, current: Mapping) -> list[str]:
     a, b = _flatten(trained), _flatten(current)
     changes = []
     for key in sorted(set(a) | set(b)):
-        if key.split(".")[0] in RESUMABLE_CHANGES:
+        if not changes_learning(key):
             continue
         if a.get(key, "<absent>") != b.get(key, "<absent>"):
             changes.append(f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}")

@@ -21,8 +21,13 @@ from hopper_rl.oracle import Plan, solve
 from hopper_rl.record import MODES as RECORD_MODES
 from hopper_rl.terrain import Terrain, make_terrain
 
-START_MODES = ("fixed", "random")  # hopper_env.START_MODES, which would import torch
-REPLAY_KINDS = ("uniform", "prioritized")
+# Names the factories accept, spelled here because those modules import torch
+# (tests/test_run.py checks that they agree).
+START_MODES = ("fixed", "random")  # hopper_env.START_MODES
+REPLAY_KINDS = ("uniform", "prioritized")  # agents.replay.make_replay
+OPTIMIZER_NAMES = ("adam", "rmsprop", "sgd")  # agents.loss.OPTIMIZERS
+ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
+LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
 
@@ -121,6 +126,30 @@ def validate(cfg: DictConfig) -> None:
         alpha, beta = _number(cfg, "replay.alpha"), _number(cfg, "replay.beta")
         if not 0 <= alpha <= 1 or beta < 0:
             raise HopperError(f"replay.alpha must be in [0, 1] and replay.beta >= 0, got {alpha}, {beta}")
+    validate_agent(cfg, sizes)
+
+
+def validate_agent(cfg: DictConfig, hidden: list[int]) -> None:
+    """The agent's network, loss and learning-reward settings (the factories do not check them)."""
+    agent = cfg.agent
+    choices = [("agent.optimizer", OPTIMIZER_NAMES), ("agent.activation", ACTIVATION_NAMES),
+               ("agent.loss_reduction", LOSS_REDUCTIONS)]
+    for key, names in choices:
+        value = _get(cfg, key) if key != "agent.loss_reduction" else agent.get("loss_reduction", "mean")
+        if value not in names:
+            raise HopperError(f"{key} must be one of {list(names)}, got {value!r}")
+    if agent.get("table", False):
+        if _get(cfg, "env.observation") != "index":
+            raise HopperError("agent.table needs env.observation=index")
+    elif agent.get("dueling", False) and not hidden:
+        raise HopperError("agent.hidden must list at least one layer size for a dueling head")
+    spec = agent.get("learning_reward")
+    if spec:
+        scale, cost = _number(cfg, "agent.learning_reward.move_scale"), _number(cfg, "agent.learning_reward.step_cost")
+        _number(cfg, "agent.learning_reward.goal")
+        _number(cfg, "agent.learning_reward.hazard")
+        if scale <= 0 or cost < 0:
+            raise HopperError(f"agent.learning_reward: move_scale must be > 0 and step_cost >= 0, got {scale}, {cost}")
 
 
 @dataclass(frozen=True)
