@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 EXTRAS ?= dev,sweep,analysis,peers,browser,ray,bodies
 ARGS   ?=
 
-.PHONY: setup run test test-browser test-slow lint bench clean bodies test-bodies
+.PHONY: setup run test test-browser test-slow test-cluster lint bench clean bodies test-bodies
 
 # The venv is (re)built whenever pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -16,8 +16,24 @@ $(VENV)/.installed: pyproject.toml
 
 setup: $(VENV)/.installed
 
+# make run: the design card's job, the paper's agent on its perturbed map B+4% (+exp=perturb4pct),
+# RUN_SEEDS seeds at once (hydra/launcher=vectorized), RUN_FRAMES frames each -- sized to finish in
+# about 3 minutes here (README "Quick start" says why these numbers) -- then the end screen, and the
+# whole sweep written as one Rerun recording with the command that opens it.
+RUN_SEEDS  ?= 8
+RUN_FRAMES ?= 15000
+RUN_STAMP  := $(shell date +%Y-%m-%d/%H-%M-%S)
+RUN_DIR    ?= multirun/$(RUN_STAMP)
+
 run: setup
-	$(PY) -m hopper_rl.run $(ARGS)
+	$(PY) -m hopper_rl.run -m +exp=perturb4pct hydra/launcher=vectorized 'seed=range($(RUN_SEEDS))' \
+	    collector.total_frames=$(RUN_FRAMES) hydra.sweep.dir=$(RUN_DIR) $(ARGS)
+	$(PY) -m analysis.view $(RUN_DIR)
+
+# The sweep's checks on real cluster engines: a Ray head node and a single-node Slurm cluster
+# started here (root, apt: slurm-wlm munge), stopped by PID afterwards.
+test-cluster: setup
+	$(PY) -m pytest -m cluster $(ARGS)
 
 test: setup
 	$(PY) -m ruff check .
