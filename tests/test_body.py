@@ -49,8 +49,8 @@ A, B, C = 1000.0, 30.0, 200.0  # cube half-side, mesa height, mesa side (north-e
 
 def _cube_with_mesa() -> Body:
     """A cube with a square mesa on its +x face, north-east of the face's centre. The mesa is a
-    separate closed box standing on the face, so the rays through it also cross the face beneath
-    (as a ray through a bilobed body crosses it twice): the nearest crossing must win."""
+    separate closed box standing on the face, so the vertical rays through it also cross the face
+    beneath (as a ray over 67P's neck crosses a lobe and then the neck): the upper crossing must win."""
     cv, cf = _box((-A, -A, -A), (A, A, A))
     mv, mf = _box((A - 1.0, 0.0, 0.0), (A + B, C, C))
     spec = BodySpec("cube", "test cube", "-", (2 * A, 2 * A, 2 * A), None, 1000.0, 600.0, 10.0, "test")
@@ -58,16 +58,15 @@ def _cube_with_mesa() -> Body:
 
 
 def _expected_levels(window, n, l):  # noqa: E741
-    """Exact distances by hand: the window plane is x = A + B (the site's surface point is the
-    mesa top); x runs east = +y, rows run north (+z) to south. A ray through plane point q hits
-    the mesa top at q itself, or else the cube face at q * A / (A + B)."""
+    """Exact distances by hand: the site (0, 0) looks along +x; cell centres lie in the plane
+    x = 0 at (y, z) = (east, north) offsets, and drop along -x onto the mesa top (x = A + B) or
+    else onto the cube's face (x = A)."""
     cell = window / n
     east = (np.arange(n) + 0.5 - n / 2) * cell
     north = (n / 2 - np.arange(n) - 0.5) * cell
     gy, gz = np.meshgrid(east, north)
-    q = np.sqrt((A + B) ** 2 + gy**2 + gz**2)
     on_mesa = (gy > 0) & (gy < C) & (gz > 0) & (gz < C)
-    d = np.where(on_mesa, q, q * A / (A + B))
+    d = np.sqrt(np.where(on_mesa, A + B, A) ** 2 + gy**2 + gz**2)
     sea = 0.5 * (d.min() + d.max())
     alt = (d - sea) / l
     assert np.abs(alt - np.rint(alt)).min() > 1e-6  # no cell centre on a level boundary
@@ -83,7 +82,7 @@ def test_conversion_on_analytic_body_gives_exact_levels():
     assert t.site.sea_level.d_far == pytest.approx(d.max(), abs=1e-6)
     # the mesa lies north-east: top rows, right columns, and it is the high ground
     assert on_mesa[2:6, 6:10].all() and on_mesa.sum() == 16  # 200 m = 4 cells from the centre lines
-    # each mesa cell is higher than its mirror image west of the centre line (same |q|, no mesa)
+    # each mesa cell is higher than its mirror image west of the centre line (same offset, no mesa)
     assert np.all(t.levels[2:6, 6:10] > t.levels[2:6, 5:1:-1])
     assert np.allclose(np.linalg.norm(t.site.points, axis=-1), d)
 
@@ -365,10 +364,11 @@ def test_recording_holds_the_body_with_window_and_draped_paths(tmp_path):
     assert np.allclose(strip, expected / 1000.0, atol=1e-4)  # draped on the surface under each cell
     outline = np.array(component_values(tmp_path / "r.rrd", "body3d/window", "LineStrips3D:strips")[0][1][0])
     assert np.allclose(outline[0], outline[-1])  # closed
-    # the outline's corners: 300 m east/west and north/south of the site's ray in the plane, cast
-    # onto the cube's face (x = A) off the mesa, then lifted 1 % of the window
-    assert np.abs(outline[:, 1]).max() == pytest.approx(0.3 * A / (A + B), rel=0.01)
-    assert np.abs(outline[:, 2]).max() == pytest.approx(0.3 * A / (A + B), rel=0.01)
+    # the outline's corners: 300 m east/west and north/south of the site's ray, dropped onto the
+    # cube's face, then lifted radially by 1 % of the window
+    assert np.abs(outline[:, 1]).max() == pytest.approx(0.3, rel=0.01)
+    assert np.abs(outline[:, 2]).max() == pytest.approx(0.3, rel=0.01)
+    assert np.abs(outline[:, 0]).min() == pytest.approx(A / 1000.0, rel=0.01)
     greedy = component_values(tmp_path / "r.rrd", "body3d/greedy", "LineStrips3D:strips")
     assert len(greedy[0][1][0]) == 4
 
@@ -376,7 +376,7 @@ def test_recording_holds_the_body_with_window_and_draped_paths(tmp_path):
 def _outer_radii(body, lats, lons):
     la, lo = np.meshgrid(np.radians(lats), np.radians(lons), indexing="ij")
     d = np.stack([np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)], -1).reshape(-1, 3)
-    return body.distance_along(d, np.full(len(d), 1e9)).reshape(la.shape), d.reshape(*la.shape, 3)
+    return body.outer_radius(d).reshape(la.shape), d.reshape(*la.shape, 3)
 
 
 @pytest.mark.bodies

@@ -14,18 +14,20 @@ own frame: latitude from its x-y plane towards +z, longitude east-positive from 
 Stellarium's frames are not the IAU body-fixed frames for every body (Phobos' long axis lies along
 the model's y, not x), so named features are located in the model (see the README).
 
-**Window on the surface.** The site's surface point ``p0`` is where the ray from the centre of
-mass along ``(lat, lon)`` meets the surface. The window is a square ``window`` metres a side in
-the plane through ``p0`` perpendicular to that ray (the local tangent plane of the sphere through
-``p0``), with x (columns) pointing east and rows running north to south (row 0 on top, the
-northern edge), split into ``height x width`` cells. For each cell centre ``q`` in that plane, a
-ray from the centre of mass through ``q`` is cast onto the mesh; the cell's distance ``d`` is that
-of the crossing nearest to ``q`` (a ray can cross a bilobed body several times; the nearest
-crossing is the piece of surface under the window). Then §2.1 as everywhere in the project:
-``d_n``/``d_f`` the least and greatest ``d`` over the window, sea level at their mean, levels
-``ceil(altitude / l) - 1`` with the rover's bouncing height ``l`` in metres
-(:func:`~hopper_rl.terrain.conversion.distances_to_levels`). For the Moon the distance along a ray
-is 1737.4 km plus the map's elevation there (bilinear).
+**Window on the surface.** The window is a square ``window`` metres a side in the plane
+perpendicular to the site's direction ``u = (lat, lon)`` from the centre of mass, with x (columns)
+pointing east and rows running north to south (row 0 on top, the northern edge), split into
+``height x width`` cells. Each cell centre is projected onto the surface along ``-u``: the first
+surface point met coming down from far above it (what an orbiter over the site sees; where the
+surface folds, as over 67P's neck with a lobe rising beside it, the upper surface wins). So cells
+keep their size on the ground in plan view however far from the centre the surface is. The
+cell's distance ``d`` is that point's distance to the centre of mass. Then §2.1 as everywhere in
+the project: ``d_n``/``d_f`` the least and greatest ``d`` over the window, sea level at their
+mean, levels ``ceil(altitude / l) - 1`` with the rover's bouncing height ``l`` in metres
+(:func:`~hopper_rl.terrain.conversion.distances_to_levels`). For the Moon the surface is the
+1737.4 km sphere plus the map's elevation (bilinear), met the same way. (Rays from the centre of
+mass through the cell centres, the other natural choice, fan out where the surface is close to
+the centre: over 67P's neck a 1.5 km window would spread over both lobes.)
 
 **Start and goal** may be given; left ``null``, they are the two ends of the longest
 fewest-moves route in the window (a double breadth-first sweep over walk/roll/hop moves from the
@@ -140,24 +142,38 @@ class Body:
         # slower here: 5 s instead of 0.05 s for a window on Phobos) if embreex were missing.
         return RayMeshIntersector(mesh)
 
-    def distance_along(self, directions: np.ndarray, near: np.ndarray) -> np.ndarray:
-        """Distance from the centre of mass to the surface along unit ``directions`` ``(N, 3)``:
-        the crossing nearest to ``near`` ``(N,)`` metres from the centre."""
+    def outer_radius(self, directions: np.ndarray) -> np.ndarray:
+        """Distance from the centre of mass to the outermost surface along unit ``directions``."""
         directions = np.asarray(directions, np.float64).reshape(-1, 3)
         if self.dem is not None:
             return MOON_RADIUS_M + _dem_sample(self.dem, directions)
-        origins = np.zeros_like(directions)
-        locations, index_ray, _ = self._mesh.intersects_location(origins, directions, multiple_hits=True)
-        t = np.einsum("ij,ij->i", locations, directions[index_ray])
-        best = np.full(len(directions), np.nan)
-        gap = np.full(len(directions), np.inf)
-        miss = np.abs(t - np.asarray(near, np.float64)[index_ray])
-        for r, ti, g in zip(index_ray, t, miss, strict=True):
-            if g < gap[r]:
-                gap[r], best[r] = g, ti
-        if np.isnan(best).any():
-            raise HopperError(f"{int(np.isnan(best).sum())} rays missed {self.spec.name}'s surface")
-        return best
+        top = 2.0 * float(np.linalg.norm(self.vertices, axis=1).max())
+        locations, index_ray, _ = self._mesh.intersects_location(top * directions, -directions, multiple_hits=False)
+        out = np.full(len(directions), np.nan)
+        out[index_ray] = np.linalg.norm(locations, axis=1)
+        if np.isnan(out).any():
+            raise HopperError(f"{int(np.isnan(out).sum())} rays missed {self.spec.name}'s surface")
+        return out
+
+    def surface_below(self, points: np.ndarray, up: np.ndarray) -> np.ndarray:
+        """The first surface point met coming down along ``-up`` from far above each of ``points``
+        ``(N, 3)``: the surface seen from above, as an orbiter over the site sees it."""
+        points = np.asarray(points, np.float64).reshape(-1, 3)
+        up = np.asarray(up, np.float64)
+        if self.dem is not None:
+            return _dem_surface_below(self.dem, points, up)
+        top = 2.0 * float(np.linalg.norm(self.vertices, axis=1).max())  # above every vertex
+        offsets = points - (points @ up)[:, None] * up
+        origins = offsets + top * up
+        down = np.broadcast_to(-up, origins.shape)
+        locations, index_ray, _ = self._mesh.intersects_location(origins, down, multiple_hits=False)
+        if len(np.unique(index_ray)) != len(points):
+            missed = len(points) - len(np.unique(index_ray))
+            raise HopperError(f"{missed} of the window's rays miss {self.spec.name}: the window reaches past "
+                              "the body's edge (a smaller terrain.window)")
+        out = np.empty_like(points)
+        out[index_ray] = locations
+        return out
 
 
 def _dem_sample(dem: np.ndarray, directions: np.ndarray) -> np.ndarray:
@@ -178,6 +194,25 @@ def _dem_sample(dem: np.ndarray, directions: np.ndarray) -> np.ndarray:
     top = dem[r0, c0] * (1 - fc) + dem[r0, c1] * fc
     bottom = dem[r0 + 1, c0] * (1 - fc) + dem[r0 + 1, c1] * fc
     return top * (1 - fr) + bottom * fr
+
+
+def _dem_surface_below(dem: np.ndarray, points: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """:meth:`Body.surface_below` on the sphere-plus-elevation-map: the vertical line through each
+    point meets the surface where its distance equals 1737.4 km + the elevation in its direction.
+    Fixed-point iteration from the sphere; the map's slopes are gentle (10 km pixels), so it
+    settles to well below a millimetre in a few steps."""
+    offsets = points - (points @ up)[:, None] * up
+    off2 = np.einsum("ij,ij->i", offsets, offsets)
+    r = np.full(len(points), MOON_RADIUS_M)
+    for _ in range(50):
+        along = np.sqrt(np.maximum(r**2 - off2, 0.0))
+        p = offsets + along[:, None] * up
+        r_new = MOON_RADIUS_M + _dem_sample(dem, p / np.linalg.norm(p, axis=1, keepdims=True))
+        if np.max(np.abs(r_new - r)) < 1e-4:
+            break
+        r = r_new
+    along = np.sqrt(np.maximum(r**2 - off2, 0.0))
+    return offsets + along[:, None] * up
 
 
 def _missing(path: Path) -> HopperError:
@@ -302,35 +337,27 @@ def check_window(window_m: float, radius_m: float) -> float:
 
 def window_points(body: Body, lat: float, lon: float, window_m: float, height: int, width: int
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Surface points under each cell centre ``(H, W, 3)`` and their distances ``(H, W)``."""
+    """Surface points under each cell centre ``(H, W, 3)`` and their distances to the centre of
+    mass ``(H, W)`` (see the module docstring)."""
     up, east, north = site_frame(lat, lon)
-    r0 = float(body.distance_along(up[None], np.array([body.mean_radius_m * 10.0]))[0])
-    # the outermost crossing along the site's own ray is the site (near = far outside)
-    p0 = r0 * up
     cell = window_m / max(height, width)
     xs = (np.arange(width) + 0.5 - width / 2.0) * cell
     ys = (height / 2.0 - np.arange(height) - 0.5) * cell
     gx, gy = np.meshgrid(xs, ys)
-    q = p0 + gx[..., None] * east + gy[..., None] * north
-    qn = np.linalg.norm(q, axis=-1)
-    dirs = (q / qn[..., None]).reshape(-1, 3)
-    d = body.distance_along(dirs, qn.reshape(-1)).reshape(height, width)
-    return d[..., None] * dirs.reshape(height, width, 3), d
+    q = gx[..., None] * east + gy[..., None] * north
+    points = body.surface_below(q.reshape(-1, 3), up).reshape(height, width, 3)
+    return points, np.linalg.norm(points, axis=-1)
 
 
 def window_outline(body: Body, lat: float, lon: float, window_m: float, per_side: int = 16) -> np.ndarray:
-    """The window's edge draped on the surface, a closed ``(4 * per_side + 1, 3)`` line strip."""
+    """The window's edge on the surface (seen from above), a closed ``(4 * per_side + 1, 3)`` line strip."""
     up, east, north = site_frame(lat, lon)
-    r0 = float(body.distance_along(up[None], np.array([body.mean_radius_m * 10.0]))[0])
     h = window_m / 2.0
     s = np.linspace(-h, h, per_side, endpoint=False)
     edge = np.concatenate([np.stack([s, np.full_like(s, h)], 1), np.stack([np.full_like(s, h), -s], 1),
                            np.stack([-s, np.full_like(s, -h)], 1), np.stack([np.full_like(s, -h), s], 1)])
     edge = np.concatenate([edge, edge[:1]])
-    q = r0 * up + edge[:, :1] * east + edge[:, 1:] * north
-    qn = np.linalg.norm(q, axis=1)
-    dirs = q / qn[:, None]
-    return body.distance_along(dirs, qn)[:, None] * dirs
+    return body.surface_below(edge[:, :1] * east + edge[:, 1:] * north, up)
 
 
 def longest_route_ends(levels: np.ndarray) -> tuple[tuple[int, int], tuple[int, int]]:
