@@ -26,10 +26,16 @@ def test_level_intervals_and_boundaries():
 
 
 def test_level_rejects_bad_bouncing_height_and_nan():
-    with pytest.raises(HopperError):
+    # the one-line messages a user sees (exact text: they are the interface of bad input)
+    with pytest.raises(HopperError, match=r"^bouncing height l must be positive, got 0$"):
         altitude_to_levels(np.zeros(3), 0)
-    with pytest.raises(HopperError):
+    with pytest.raises(HopperError, match=r"^altitude grid holds NaN or infinite values$"):
         altitude_to_levels(np.array([0.0, np.nan]), 1.0)
+    for bad in (np.array([]), np.array([1.0, np.inf])):
+        with pytest.raises(HopperError, match=r"^distances must be a non-empty array of finite numbers$"):
+            sea_level(bad, 1.0)
+    one = sea_level(np.array([7.0]), 0.5)  # a one-cell region is a region
+    assert (one.d_near, one.d_far, one.radius, one.num_intervals) == (7.0, 7.0, 7.0, 0.0)
 
 
 def test_sea_level_quantities():
