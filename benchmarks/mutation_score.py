@@ -1,0 +1,94 @@
+"""Per-module mutation table from a mutmut 3 run (issue 15; results in benchmarks/results/mutation.md).
+
+mutmut mutates a copy of the package under ``mutants/`` (``[tool.mutmut]`` in pyproject.toml) and
+keeps each mutant's outcome there; this reads them back with ``mutmut results --all true`` and
+counts them per module (or per function, for the modules only partly in scope), and with
+``--survivors FILE`` writes every surviving mutant's diff (``mutmut show``) for review.
+
+    cd DIR_WITH_MUTANTS && python benchmarks/mutation_score.py [--survivors survivors.txt]
+
+"Equivalent" mutants cannot be told apart from the original by any test; they are listed by name
+in ``--equivalent FILE`` (one name per line, ``# reason`` after it), decided by reading each diff.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+
+# (label, mutant-name pattern): the issue's scope, in report order
+SCOPE = [
+    ("env/rules.py", r"^hopper_rl\.env\.rules\."),
+    ("terrain/conversion.py", r"^hopper_rl\.terrain\.conversion\."),
+    ("terrain/generators.py: perturb", r"^hopper_rl\.terrain\.generators\.x_perturb__"),
+    ("oracle/__init__.py", r"^hopper_rl\.oracle\.x"),
+    ("oracle/graph.py", r"^hopper_rl\.oracle\.graph\."),
+    ("oracle/min_energy.py", r"^hopper_rl\.oracle\.min_energy\."),
+    ("oracle/discounted.py", r"^hopper_rl\.oracle\.discounted\."),
+    ("agents/loss.py", r"^hopper_rl\.agents\.loss\."),
+    ("agents/replay.py", r"^hopper_rl\.agents\.replay\."),
+    ("agents/learning.py", r"^hopper_rl\.agents\.learning\."),
+    ("agents/networks.py", r"^hopper_rl\.agents\.networks\."),
+    ("train/metrics.py", r"^hopper_rl\.train\.metrics\."),
+    ("train/evaluation.py", r"^hopper_rl\.train\.evaluation\."),
+    ("train/loop.py: learn (the learning step)", r"^hopper_rl\.train\.loop\.x_learn__"),
+]
+
+
+def results(mutmut: str) -> dict[str, str]:
+    out = subprocess.run([mutmut, "results", "--all", "true"], capture_output=True, text=True, check=True).stdout
+    pairs = (line.strip().rsplit(": ", 1) for line in out.splitlines() if ": " in line)
+    return {name: status for name, status in pairs}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--mutmut", default=str(Path(sys.executable).with_name("mutmut")))
+    ap.add_argument("--equivalent", type=Path, help="names of mutants judged equivalent (one per line)")
+    ap.add_argument("--survivors", type=Path, help="write the diffs of surviving mutants here")
+    args = ap.parse_args()
+    status = results(args.mutmut)
+    equivalent: set[str] = set()
+    if args.equivalent and args.equivalent.exists():
+        equivalent = {line.split("#")[0].strip() for line in args.equivalent.read_text().splitlines()} - {""}
+    rows, total = [], Counter()
+    survivors: list[str] = []
+    for label, pattern in SCOPE:
+        names = sorted(n for n in status if re.search(pattern, n))
+        c: Counter = Counter()
+        for n in names:
+            s = status[n]
+            if s == "survived" and n in equivalent:
+                s = "equivalent"
+            c[s] += 1
+            if s in ("survived", "no tests"):
+                survivors.append(n)
+        ran = sum(v for k, v in c.items() if k != "not checked")
+        rows.append((label, len(names), ran, c))
+        total.update(c)
+    print("| module | mutants | run | killed | survived | equivalent | no tests | timeout | score |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    by = defaultdict(int)
+    for label, n, ran, c in [*rows, ("**all**", sum(r[1] for r in rows), sum(r[2] for r in rows), total)]:
+        killed = c["killed"] + c["timeout"]
+        denom = ran - c["equivalent"]
+        score = f"{100 * killed / denom:.1f} %" if denom else "-"
+        print(f"| {label} | {n} | {ran} | {c['killed']} | {c['survived']} | {c['equivalent']} | {c['no tests']} "
+              f"| {c['timeout']} | {score} |")
+        by[label] = n
+    print("\nscore = (killed + timeout) / (run - equivalent); 'no tests' counts as not killed.")
+    if args.survivors:
+        with args.survivors.open("w") as f:
+            for n in survivors:
+                diff = subprocess.run([args.mutmut, "show", n], capture_output=True, text=True).stdout
+                body = [line for line in diff.splitlines() if line[:1] in "+-" and line[:3] not in ("+++", "---")]
+                f.write(f"{n} ({status[n]})\n" + "\n".join(body) + "\n\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
