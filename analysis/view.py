@@ -100,6 +100,8 @@ def median_band(series: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray
         stack[i, ok] = v[idx[ok]]
     enough = np.sum(np.isfinite(stack), axis=0) >= 2
     grid, stack = grid[enough], stack[:, enough]
+    if not len(grid):  # e.g. two seeds with one evaluation each, at different episodes
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0)
     q25, med, q75 = np.nanpercentile(stack, [25, 50, 75], axis=0)
     return grid, med, q25, q75
 

@@ -63,7 +63,7 @@ for _ in $(seq 60); do
   kill -0 "$HEAD_PID" 2>/dev/null || { log "the ray head exited:"; cat "$TMP/head.log"; exit 1; }
   sleep 1
 done
-"$RAY" status --address="127.0.0.1:$PORT" | sed -n '1,20p'
+"$RAY" status --address="127.0.0.1:$PORT" | sed -n "1,20p" || true   # informative only
 
 log "sweep onto it: hopper_rl.run -m hydra/launcher=ray_cluster $*"
 start=$(date +%s)

@@ -78,3 +78,35 @@ def test_recording_renders_in_web_viewer(tmp_path, viewer_assets):
     assert warm > 0.02 * h * w, f"only {warm} warm-colour pixels in {png}"
     # The plots render their series: the steps line's colour is on screen.
     assert near(img, METRICS["steps"][1], 20).sum() > 100, f"no steps plot in {png}"
+
+
+# Two conditions (the two perturbed maps) x two seeds, agent=fast, kept short.
+SWEEP_RUN = ["agent=fast", "+exp=perturb1pct,perturb4pct", "seed=0,1", "collector.total_frames=16384",
+             "record.mode=off", "progress=false"]
+
+
+def test_sweep_recording_renders_in_web_viewer(tmp_path, viewer_assets):
+    """``python -m analysis.view`` on a real sweep: both level maps with the final greedy paths, and
+    the overlaid metric plots in each condition's colour (docs/images/sweep_viewer.png is this
+    view of a longer sweep, taken with ``python tests/browser/viewer.py``)."""
+    from browser.viewer import screenshot_rrd
+    from conftest import run_module
+    from PIL import Image
+
+    from analysis.view import PALETTE
+    from hopper_rl.record.colours import SEA_LEVEL
+
+    d = tmp_path / "sweep"
+    r = run_module("hopper_rl.run", "-m", *SWEEP_RUN, f"hydra.sweep.dir={d}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = run_module("analysis.view", str(d))
+    assert r.returncode == 0, r.stderr[-2000:]
+    png = tmp_path / "sweep.png"
+    info = screenshot_rrd(d / "sweep.rrd", png, viewer_assets, max_wait_s=120)
+    assert info["stable"], f"the viewer never settled: {info}"
+    assert not info["errors"], info["errors"]
+    img = np.asarray(Image.open(png).convert("RGB"))
+    h, w, _ = img.shape
+    assert near(img, SEA_LEVEL, 6).sum() > 0.02 * h * w, f"no level map in {png}"
+    for colour in PALETTE[:2]:  # the two conditions' lines (plots) and greedy paths (maps)
+        assert near(img, colour, 20).sum() > 200, f"condition colour {colour} not on screen in {png}"

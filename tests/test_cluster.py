@@ -107,7 +107,7 @@ def test_slurm_sweep_with_a_failed_and_a_preempted_job(tmp_path):
     sweep = work / "sweep"
     # job 0: bad map -> failed.json, no summary; job 1 and 2 complete; job 3 pre-empted then resumed
     failed = json.loads((sweep / "0" / "failed.json").read_text())
-    assert "unreachable" in failed["error"]
+    assert "ragged map" in failed["error"]
     assert not (sweep / "0" / "summary.json").exists()
     for i in (1, 2, 3):
         s = json.loads((sweep / str(i) / "summary.json").read_text())

@@ -173,3 +173,17 @@ def test_time_series_views_show_the_whole_run(tmp_path, viewed):
         views, ranges = whole_run_axes(path)
         assert views == plots, path
         assert ranges == [[{"start": None, "end": None}]] * plots, path
+
+
+def test_median_band_edge_cases():
+    from analysis.view import median_band
+
+    one = (np.array([1, 2, 3]), np.array([1.0, 2.0, 3.0]))
+    assert all(len(a) == 0 for a in median_band([one]))  # one seed: no band
+    # two seeds with one evaluation each, at different episodes: no episode both have reached
+    assert all(len(a) == 0 for a in median_band([(np.array([161]), np.array([0.0])),
+                                                  (np.array([159]), np.array([0.0]))]))
+    # sparse series are held between their points: at episode 4, seed b's latest value is 20
+    grid, med, q25, q75 = median_band([(np.array([1, 4, 6]), np.array([1.0, 4.0, 6.0])),
+                                       (np.array([1, 3, 7]), np.array([10.0, 20.0, 30.0]))])
+    assert grid.tolist() == [1, 3, 4, 6] and med.tolist() == [5.5, 10.5, 12.0, 13.0]
