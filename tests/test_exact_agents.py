@@ -21,10 +21,12 @@ from helpers import compose_cfg
 from tensordict import TensorDict
 from torchrl.data import Categorical
 
-from hopper_rl.agents import TargetValues, anneal_beta, make_actor, make_loss, make_replay
+from hopper_rl.agents import TargetValues, anneal_beta, is_prioritized, make_actor, make_loss, make_replay
 from hopper_rl.agents.networks import QTable
+from hopper_rl.agents.replay import replay_keys
 from hopper_rl.env.hopper_env import HopperEnv
 from hopper_rl.env.rules import Rewards
+from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
 from hopper_rl.train.loop import learning_reward_postproc, weight_duplicates
@@ -412,3 +414,43 @@ def test_greedy_rollout_energy_excludes_the_goal_reward_whatever_its_size():
             table.q[s, a] = 1.0
     g = greedy_rollout(greedy_q_table(table, env), env, gamma=1.0)
     assert (g.energy, g.discounted_return) == (0.15, pytest.approx(3.0 - 0.15))
+
+
+# ---------------------------------------------------------------------------------------------
+# Replay memories: keys, kinds, seeds
+# ---------------------------------------------------------------------------------------------
+def test_replay_keys_are_what_learning_reads():
+    assert replay_keys() == ["observation", "action", ("next", "observation"), ("next", "reward"),
+                             ("next", "terminated"), ("next", "done")]
+    assert replay_keys("learning_reward", with_cell=True) == [
+        "observation", "action", ("next", "observation"), ("next", "learning_reward"), ("next", "terminated"),
+        ("next", "done"), "cell"]
+
+
+def test_replay_kinds_and_refusals():
+    uniform = make_replay(compose_cfg("replay=uniform").replay, batch_size=8)
+    assert not is_prioritized(uniform)
+    assert is_prioritized(make_replay(compose_cfg("replay=prioritized").replay, batch_size=8))
+    seg = make_replay(compose_cfg("replay=prioritized", "replay.sampling=segments").replay, batch_size=8, seed=1)
+    assert is_prioritized(seg)
+    bad = compose_cfg("replay=uniform").replay
+    bad.kind = "fifo"
+    with pytest.raises(HopperError, match=r"^replay.kind must be 'uniform' or 'prioritized', got 'fifo'$"):
+        make_replay(bad, batch_size=8)
+    bad = compose_cfg("replay=prioritized").replay
+    bad.sampling = "stratified"
+    with pytest.raises(HopperError, match=r"^replay.sampling must be one of .*, got 'stratified'$"):
+        make_replay(bad, batch_size=8)
+
+
+@pytest.mark.parametrize("kind", ["uniform", "prioritized"])
+def test_replay_seed_makes_sampling_reproducible(kind):
+    def draws(seed: int) -> list[int]:
+        rb = make_replay(compose_cfg(f"replay={kind}").replay, batch_size=16, seed=seed)
+        rb.extend(TensorDict({"observation": torch.arange(50.0).unsqueeze(-1)}, batch_size=[50]))
+        return rb.sample()["observation"].squeeze(-1).long().tolist()
+
+    assert draws(3) == draws(3)
+    assert draws(3) != draws(4)
+    rb = make_replay(compose_cfg(f"replay={kind}").replay, batch_size=16, seed=3)
+    assert rb.storage.max_size == 20000  # replay.size (Table 2's memory)

@@ -197,3 +197,25 @@ def test_min_energy_moves_are_never_hazards(t):
         s = t.index(a_cell)
         kinds = {MoveKind(model.kind[s, a]) for a in range(NUM_ACTIONS) if model.next_state[s, a] == t.index(b_cell)}
         assert kinds and kinds <= {MoveKind.WALK, MoveKind.ROLL, MoveKind.HOP}
+
+
+@FEW
+@given(terrains(max_side=4), st.sampled_from(["blocked", "hazard"]), st.data())
+def test_transition_table_with_cost_scale_is_rules_move(t, off_map, data):
+    """The vectorised table against ``move`` cell by cell, with a per-cell cost factor (gravity)."""
+    from hopper_rl.env.rules import move_cost_scale, transition_table
+
+    factors = data.draw(st.lists(st.floats(0.25, 4.0), min_size=t.levels.size, max_size=t.levels.size))
+    scale = np.array(factors).reshape(t.levels.shape)
+    rewards = Rewards(walk=-0.01, roll=-0.05, hop=-0.1, goal=10.0, hazard=-5.0)
+    table = transition_table(t.levels, t.goal, rewards, off_map, scale)
+    for s in range(t.levels.size):
+        for a in range(NUM_ACTIONS):
+            step = move(t.levels, t.cell(s), a, t.goal, rewards, off_map, scale)
+            assert t.cell(int(table.next_state[s, a])) == step.cell
+            assert (bool(table.terminal[s, a]), bool(table.reached_goal[s, a])) == (step.terminal, step.reached_goal)
+            assert int(table.kind[s, a]) == int(step.kind)
+            assert table.reward[s, a] == pytest.approx(step.reward, abs=1e-12)
+            if step.kind in (MoveKind.WALK, MoveKind.ROLL, MoveKind.HOP, MoveKind.BLOCKED):
+                own = rewards.of(step.kind) * move_cost_scale(scale, t.cell(s), step.cell)
+                assert step.reward == pytest.approx(own + (rewards.goal if step.reached_goal else 0.0))
