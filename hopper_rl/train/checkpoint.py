@@ -9,6 +9,13 @@ config), ``qnet``, ``target``, ``optimizer``, ``epsilon``, ``frames``, ``episode
 ``"interrupted"`` (SIGINT/SIGTERM; ``signal`` names it) or ``"periodic"`` (``checkpoint.every_frames``).
 Unfinished ones hold ``resume``: everything :func:`hopper_rl.train.loop.train` restores with
 ``resume=true`` (see the README's Reliability section for what is and is not restored).
+
+From ``torchrl.checkpoint`` this uses ``GlobalRNGState`` (and the loop ``StopOnSignal``). Not
+``Checkpoint``/``RunCheckpointer``: they write a directory (or an archive) of per-component files
+with rotation, while the project's contract is one ``checkpoint.pt`` that ``evaluate`` and
+``analysis`` read and that is replaced atomically in one rename (a directory cannot be); and not
+``resume_config``: it re-applies a saved config, while a resume here must *refuse* a config that
+differs in anything but :data:`hopper_rl.config.NOT_LEARNING_KEYS` (:func:`config_changes`).
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torchrl.checkpoint import GlobalRNGState
 from torchrl.data import TensorDictReplayBuffer
 
 from hopper_rl.config import NOT_LEARNING_KEYS, changes_learning
@@ -125,13 +133,17 @@ def load_replay(buffer: TensorDictReplayBuffer, state: dict) -> None:
 
 
 def global_rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    """Python's, numpy's and torch's global generators (TorchRL's ``GlobalRNGState``)."""
+    return GlobalRNGState().state_dict()
 
 
 def set_global_rng_state(state: dict) -> None:
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
+    if "torch" in state:  # written before GlobalRNGState was used: {"torch", "numpy", "python"}
+        torch.set_rng_state(state["torch"])
+        np.random.set_state(state["numpy"])
+        random.setstate(state["python"])
+        return
+    GlobalRNGState().load_state_dict(state)
 
 
 def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
