@@ -21,7 +21,7 @@ from helpers import compose_cfg
 from tensordict import TensorDict
 from torchrl.data import Categorical
 
-from hopper_rl.agents import TargetValues, anneal_beta, is_prioritized, make_actor, make_loss, make_replay
+from hopper_rl.agents import TargetValues, anneal_beta, is_prioritized, make_actor, make_loss, make_qnet, make_replay
 from hopper_rl.agents.networks import QTable
 from hopper_rl.agents.replay import replay_keys
 from hopper_rl.env.hopper_env import HopperEnv
@@ -454,3 +454,65 @@ def test_replay_seed_makes_sampling_reproducible(kind):
     assert draws(3) != draws(4)
     rb = make_replay(compose_cfg(f"replay={kind}").replay, batch_size=16, seed=3)
     assert rb.storage.max_size == 20000  # replay.size (Table 2's memory)
+
+
+# ---------------------------------------------------------------------------------------------
+# Q networks: the exact layer structure each setting builds, and the refusals
+# ---------------------------------------------------------------------------------------------
+def _linears(net: torch.nn.Module) -> list[tuple[int, int, bool]]:
+    return [(m.in_features, m.out_features, m.bias is not None) for m in net.modules()
+            if isinstance(m, torch.nn.Linear)]
+
+
+def test_network_structures():
+    assert _linears(make_qnet(_agent("dqn"), 8)) == [(8, 15, True), (15, 15, True), (15, 4, True)]
+    acts = [type(m).__name__ for m in make_qnet(_agent("dqn", activation="tanh"), 8).modules()
+            if isinstance(m, (torch.nn.ReLU, torch.nn.Tanh, torch.nn.ELU))]
+    assert acts == ["Tanh", "Tanh"]
+    # dueling: features 8 -> 15 -> 15 (activated), value 15 -> 1, advantage 15 -> 4
+    duel = make_qnet(_agent("dueling"), 8)
+    assert _linears(duel.features) == [(8, 15, True), (15, 15, True)]
+    assert _linears(duel.value) == [(15, 1, True)] and _linears(duel.advantage) == [(15, 4, True)]
+    assert isinstance(list(duel.features.modules())[-1], torch.nn.ReLU)  # the last feature layer is activated
+    # a one-hot input, no hidden layer, no bias: a Q table as a linear map
+    assert _linears(make_qnet(_agent("dqn", hidden=[], bias=False), 36)) == [(36, 4, False)]
+    table = make_qnet(_agent("fast"), 1, num_states=6)
+    assert isinstance(table, QTable) and table.q.shape == (6, 4) and (table.q == -1000.0).all()
+    assert table(torch.tensor([[5.0], [0.0]])).shape == (2, 4)
+
+
+def test_paper_dueling_form_is_v_plus_a():
+    torch.manual_seed(0)
+    paper = make_qnet(_agent("dueling", dueling_form="paper"), 8)
+    mean = make_qnet(_agent("dueling"), 8)
+    mean.load_state_dict(paper.state_dict())  # the same streams and parameters
+    x = torch.randn(3, 8)
+    v, a = paper.value(paper.features(x)), paper.advantage(paper.features(x))
+    torch.testing.assert_close(paper(x), v + a)
+    torch.testing.assert_close(mean(x), v + a - a.mean(-1, keepdim=True))
+
+
+@pytest.mark.parametrize("levels,k,expected", [(1, 2, 1), (4, 2, 2), (5, 2, 3), (7, 7, 1), (8, 7, 2)])
+def test_layers_grow_with_height_levels(levels, k, expected):
+    from hopper_rl.agents.networks import count_height_levels, hidden_sizes
+
+    assert hidden_sizes(_agent("dqn", layers_per_levels=k), levels) == [15] * expected
+    assert count_height_levels(np.array([[-2, 0], [1, 4]])) == 7
+    assert hidden_sizes(_agent("dqn"), levels) == [15, 15]  # null: agent.hidden as given
+
+
+@pytest.mark.parametrize("changes,obs_dim,message", [
+    ({"activation": "gelu"}, 8, r"^agent.activation must be one of \['elu', 'relu', 'tanh'\], got 'gelu'$"),
+    ({"hidden": [15, 0]}, 8, r"^agent.hidden must list positive layer sizes \(at least one for dueling\), "
+                             r"got \[15, 0\]$"),
+    ({"dueling": True, "hidden": []}, 8, r"^agent.hidden must list positive layer sizes"),
+    ({"dueling_form": "max"}, 8, r"^agent.dueling_form must be one of \('mean', 'paper'\), got 'max'$"),
+    ({"table": True}, 8, r"^agent.table needs env.observation=index$"),
+    ({"layers_per_levels": 0}, 8, r"^agent.layers_per_levels must be a positive integer or null, got 0$"),
+    ({"layers_per_levels": True}, 8, r"^agent.layers_per_levels must be a positive integer or null, got True$"),
+    ({"layers_per_levels": 2}, 8, r"^agent.layers_per_levels needs the map's number of height levels"),
+    ({"layers_per_levels": 2, "hidden": []}, 8, r"^agent.layers_per_levels needs agent.hidden\[0\] as the layer"),
+])
+def test_network_refusals(changes, obs_dim, message):
+    with pytest.raises(HopperError, match=message):
+        make_qnet(_agent("dqn", **changes), obs_dim)
