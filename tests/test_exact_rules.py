@@ -1,0 +1,109 @@
+"""The rover's rules and the exact planner's outputs on hand-checked maps (issue 15): Table 1's
+rewards and their refusals, every move kind from one cell, the plan's JSON, and the energy of given
+paths, with values worked out in the comments."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hopper_rl.env.rules import (
+    MoveKind,
+    Rewards,
+    check_off_map,
+    classify,
+    move,
+    move_cost_scale,
+    transition_table,
+)
+from hopper_rl.errors import HopperError
+from hopper_rl.oracle import build_model, path_energy, solve
+from hopper_rl.terrain import Terrain
+
+# levels[y][x], W = 3, H = 2; goal (2, 1)
+LEVELS = np.array([[0, 0, 1],
+                   [-1, 3, 0]])
+
+
+def test_rewards_defaults_and_refusals():
+    r = Rewards()
+    assert r.as_dict() == {"walk": 0.0, "roll": -0.05, "hop": -0.1, "goal": 10.0, "hazard": -5.0}
+    assert [r.of(k) for k in MoveKind] == [0.0, -0.05, -0.1, -5.0, 0.0]  # blocked costs a walk
+    w = Rewards(walk=-0.5)
+    assert w.of(MoveKind.BLOCKED) == -0.5 and w.of(MoveKind.WALK) == -0.5
+    for name in ("walk", "roll", "hop"):
+        with pytest.raises(HopperError, match=rf"^env.reward.{name} must be <= 0 \(a move costs energy\), got 0.5$"):
+            Rewards(**{name: 0.5})
+    Rewards(walk=0.0, roll=0.0, hop=0.0, goal=-1.0, hazard=3.0)  # zero costs and any goal/hazard are fine
+
+
+def test_off_map_modes_and_classification():
+    assert check_off_map("blocked") == "blocked" and check_off_map("hazard") == "hazard"
+    with pytest.raises(HopperError, match=r"^env.off_map must be one of \('blocked', 'hazard'\), got 'wrap'$"):
+        check_off_map("wrap")
+    with pytest.raises(HopperError, match="env.off_map"):
+        transition_table(LEVELS, (2, 1), Rewards(), "wrap")
+    assert [classify(d) for d in (-3, -2, -1, 0, 1, 2, 3)] == [
+        MoveKind.HAZARD, MoveKind.HAZARD, MoveKind.ROLL, MoveKind.WALK, MoveKind.HOP, MoveKind.HAZARD, MoveKind.HAZARD]
+
+
+@pytest.mark.parametrize("cell,action,off_map,expected", [
+    # (cell, kind, reward, terminal, reached_goal)
+    ((0, 0), 3, "blocked", ((1, 0), MoveKind.WALK, 0.0, False, False)),
+    ((0, 0), 1, "blocked", ((0, 1), MoveKind.ROLL, -0.05, False, False)),
+    ((1, 0), 3, "blocked", ((2, 0), MoveKind.HOP, -0.1, False, False)),
+    ((1, 0), 1, "blocked", ((1, 1), MoveKind.HAZARD, -5.0, True, False)),  # the rover ends in the cell
+    ((2, 0), 1, "blocked", ((2, 1), MoveKind.ROLL, 9.95, True, True)),  # roll into the goal: -0.05 + 10
+    ((0, 0), 0, "blocked", ((0, 0), MoveKind.BLOCKED, 0.0, False, False)),
+    ((0, 0), 2, "hazard", ((0, 0), MoveKind.HAZARD, -5.0, True, False)),  # off the map, stays put
+    ((1, 1), 0, "blocked", ((1, 0), MoveKind.HAZARD, -5.0, True, False)),  # down three levels
+])
+def test_every_move_kind(cell, action, off_map, expected):
+    step = move(LEVELS, cell, action, (2, 1), Rewards(), off_map)
+    assert (step.cell, step.kind, step.terminal, step.reached_goal) == (expected[0], expected[1], *expected[3:])
+    assert step.reward == pytest.approx(expected[2])
+    t = transition_table(LEVELS, (2, 1), Rewards(), off_map)
+    s = cell[1] * 3 + cell[0]
+    n = expected[0][1] * 3 + expected[0][0]
+    assert (int(t.next_state[s, action]), int(t.kind[s, action]), bool(t.terminal[s, action]),
+            bool(t.reached_goal[s, action])) == (n, int(expected[1]), *expected[3:])
+    assert t.reward[s, action] == pytest.approx(expected[2])
+
+
+def test_cost_scale_is_the_mean_of_the_two_cells():
+    scale = np.array([[1.0, 3.0, 2.0], [1.0, 1.0, 1.0]])
+    assert move_cost_scale(scale, (0, 0), (1, 0)) == 2.0
+    step = move(LEVELS, (1, 0), 3, (2, 1), Rewards(), "blocked", scale)  # hop, factor (3 + 2) / 2
+    assert step.reward == pytest.approx(-0.25)
+    blocked = move(LEVELS, (1, 0), 0, (2, 1), Rewards(walk=-0.01), "blocked", scale)  # stays: factor 3
+    assert blocked.reward == pytest.approx(-0.03)
+    hazard = move(LEVELS, (1, 0), 1, (2, 1), Rewards(), "blocked", scale)  # never scaled
+    assert hazard.reward == -5.0
+    goal = move(LEVELS, (2, 0), 1, (2, 1), Rewards(), "blocked", scale)  # roll * 1.5, goal unscaled
+    assert goal.reward == pytest.approx(-0.075 + 10.0)
+
+
+def test_plan_json_and_path_energies():
+    t = Terrain(LEVELS, (0, 0), (2, 1))
+    plan = solve(t, Rewards(), gamma=0.9)
+    # the only way: walk right, hop onto (2, 0), roll into the goal
+    assert plan.to_json()["min_energy"] == {"energy": 0.15, "steps": 3, "moves": {"walk": 1, "roll": 1, "hop": 1},
+                                           "path": [[0, 0], [1, 0], [2, 0], [2, 1]]}
+    js = plan.to_json()
+    assert js["reachable"] is True
+    # discounted: 0 + 0.9 * (-0.1) + 0.81 * 9.95
+    assert js["discounted"]["value"] == pytest.approx(-0.09 + 0.81 * 9.95)
+    assert js["discounted"]["reaches_goal"] is True and js["discounted"]["path"] == [[0, 0], [1, 0], [2, 0], [2, 1]]
+    model = build_model(t)
+    assert path_energy(model, [(0, 0), (0, 1), (0, 0), (1, 0)]) == 0.15  # roll, hop, walk
+    assert path_energy(model, [(1, 0), (1, 1)]) is None  # a hazard is not a feasible step
+    assert path_energy(model, [(0, 0), (2, 0)]) is None  # not a neighbour
+    assert path_energy(model, [(0, 0)]) == 0.0
+
+
+def test_unreachable_plan_json():
+    walled = np.array([[0, 5, 0]])
+    plan = solve(Terrain(walled, (0, 0), (2, 0)), Rewards(), gamma=0.9)
+    js = plan.to_json()
+    assert js["reachable"] is False and js["min_energy"] is None
+    assert js["discounted"] == {"value": 0.0, "reaches_goal": False, "path": None}
