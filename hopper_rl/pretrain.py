@@ -220,7 +220,8 @@ def pretrain(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     summary = {"arch": planner.arch, "steps": steps_done, "maps_seen": drawn,
                "train_seconds": round(train_seconds, 1), "test": tables,
                "parameters": sum(p.numel() for p in planner.parameters())}
-    state = planner_state(planner, config=OmegaConf.to_container(cfg, resolve=True), summary=summary)
+    state = planner_state(planner, config=OmegaConf.to_container(cfg, resolve=True), summary=summary,
+                          history=history)
     atomic_save(state, run_dir / "checkpoint.pt")
     with (run_dir / "history.csv.tmp").open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(history[0]))

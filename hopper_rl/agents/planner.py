@@ -213,13 +213,14 @@ class VINPlanner(nn.Module):
         return Plan(q, energy, steps, kinds, it)
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        """``(..., 4, H', W')`` map observations -> ``(..., 4)`` action values at the rover's cell."""
+        """``(..., 4, H', W')`` map observations -> ``(..., 4)`` float64 action values at the rover's cell."""
         batch = observation.shape[:-3]
         obs = observation.reshape(-1, *observation.shape[-3:])
         q = self.plan(obs).q  # (B, 4, H', W')
         rover = obs[:, 2].reshape(obs.shape[0], -1).argmax(dim=1)
         values = q.reshape(q.shape[0], NUM_ACTIONS, -1)[torch.arange(obs.shape[0]), :, rover]
-        return values.to(torch.float32).reshape(*batch, NUM_ACTIONS)
+        # float64: the tie rule (1e-9 per step) is below float32's resolution at magnitude 10
+        return values.reshape(*batch, NUM_ACTIONS)
 
     def q_table(self, observation: torch.Tensor) -> torch.Tensor:
         """``(H * W, 4)`` action values of every on-map cell, from one ``(4, H+2, W+2)`` observation

@@ -70,6 +70,10 @@ def build(cfg: DictConfig, inputs: Inputs) -> Parts:
     postproc, reward_key = learning_reward_postproc(env, agent)
     qnet = make_qnet(agent, obs_dim, inputs.terrain.levels.size,
                      height_levels=count_height_levels(inputs.terrain.levels))  # agent.layers_per_levels
+    if agent.get("init"):  # agent.init=PATH | pretrained: warm start (before the loss copies the target net)
+        from hopper_rl.agents.warm_start import warm_start
+
+        warm_start(qnet, agent.init, inputs.terrain, agent, cfg.env)
     actor = make_actor(qnet, env.action_spec_unbatched)
     explore = EGreedyModule(env.action_spec, eps_init=float(agent.eps_init), eps_end=float(agent.eps_end),
                             annealing_num_steps=int(agent.eps_anneal_steps))
