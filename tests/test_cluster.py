@@ -82,8 +82,10 @@ def test_ray_cluster_sweep_onto_a_head_node(tmp_path):
     r = subprocess.run([str(ROOT / "scripts" / "ray_head_local.sh"), *TINY, *FAST_TINY, "seed=0,1"],
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     out = r.stdout + r.stderr
-    assert r.returncode == 0, out[-3000:]
-    assert "Connecting to existing Ray cluster at address: 127.0.0.1:6391" in out
+    assert r.returncode == 0, r.stdout[-3000:] + "\n--- stderr ---\n" + r.stderr[-1500:]
+    # the sweep joined the running head (Ray names it by the machine's address, not 127.0.0.1)
+    assert "Initializing ray with config: {'address': '127.0.0.1:6391'" in out
+    assert "Connecting to existing Ray cluster at address:" in out and "Started a local Ray instance" not in out
     assert "no process of this ray head is left" in out
     for i in (0, 1):
         _check_job(d / str(i), seed=i)
