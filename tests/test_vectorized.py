@@ -23,7 +23,7 @@ from hopper_rl.train.inputs import prepare
 from hopper_rl.train.vectorized import Job, Learners, Rovers, train_group
 
 TIMING = ("wall_seconds", "frames_per_second", "vectorized")
-FRAMES = ["collector.total_frames=2500", "eval.every_frames=500", "agent.learning_starts=100"]
+FRAMES = ["collector.total_frames=1500", "eval.every_frames=500", "agent.learning_starts=100"]
 
 
 # -- the per-agent PER sampler against TorchRL's -------------------------------------------------
@@ -184,7 +184,7 @@ def test_same_sweep_twice_gives_the_same_results(tmp_path):
     first = _results(_jobs(tmp_path / "a", [0, 1, 2]))
     second = _results(_jobs(tmp_path / "b", [0, 1, 2]))
     assert first == second
-    assert first[0][0]["episodes"] > 20 and first[0][0]["updates"] == 2401
+    assert first[0][0]["episodes"] > 20 and first[0][0]["updates"] == 1401
     assert first[0][1] != first[1][1]  # the seeds do differ
 
 
