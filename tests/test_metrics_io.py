@@ -53,6 +53,9 @@ def test_fresh_log_replaces_an_old_file(tmp_path):
     path.write_text("old,content\n1,2\n")
     CsvLog(path, EPISODE_FIELDS, append=False).close()
     assert path.read_text().splitlines() == [",".join(EPISODE_FIELDS)]
+    path.write_text("old,content\n1,2\n")
+    CsvLog(path, EPISODE_FIELDS).close()  # the default is a fresh log, not an append
+    assert path.read_text().splitlines() == [",".join(EPISODE_FIELDS)]
     CsvLog(tmp_path / "new.csv", EPISODE_FIELDS, append=True).close()  # append to nothing: a header
     assert (tmp_path / "new.csv").read_text().splitlines() == [",".join(EPISODE_FIELDS)]
 
@@ -99,6 +102,11 @@ def test_truncate_refuses_to_invent_rows(tmp_path):
     with pytest.raises(ValueError, match=r"evals.csv has 0 rows, the checkpoint counted 1$"):
         truncate_csv(path, 1)
     assert path.read_text() == before
+    log = CsvLog(path, EVAL_FIELDS, append=True)
+    log.write(_eval_rows()[:1])
+    log.close()
+    with pytest.raises(ValueError, match=r"evals.csv has 1 rows, the checkpoint counted 2$"):
+        truncate_csv(path, 2)
 
 
 def test_numbers_read_back_as_written(tmp_path):
