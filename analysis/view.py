@@ -51,6 +51,8 @@ METRICS = {
 # matplotlib's tab10: distinct, and familiar from the analysis figures
 PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
            (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+COLOUR_NAMES = ["blue", "orange", "green", "red", "purple", "brown", "pink", "grey", "olive", "cyan"]
+KEY_MAX = 6  # conditions named in the views' titles; more: hover a line for its name
 
 
 def rolling_mean(x: np.ndarray, window: int) -> np.ndarray:
@@ -106,10 +108,13 @@ def median_band(series: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray
     return grid, med, q25, q75
 
 
-def _terrain_key(run: Run) -> str:
+def _terrain_title(run: Run) -> str:
     t = run.config.terrain
-    return slug(f"{run.summary.get('terrain', 'map')} {t.get('perturb', {}).get('percent', 0)}pct "
-                f"start {list(t.start)} goal {list(t.goal)}")
+    return f"{run.summary.get('terrain', 'map')}, start {list(t.start)}, goal {list(t.goal)}"
+
+
+def _terrain_key(run: Run) -> str:
+    return slug(_terrain_title(run).replace("+", " plus ").replace("%", "pct"))
 
 
 def _label(run: Run) -> str:
@@ -132,7 +137,8 @@ def write_sweep_recording(col: Collection, out: Path) -> dict:
     for runs in groups.values():
         for run in runs:
             terrains.setdefault(_terrain_key(run), (make_terrain(run.config.terrain), run))
-    rec.save(str(tmp), default_blueprint=sweep_blueprint(col, groups, gslug, list(terrains)))
+    maps = {key: _terrain_title(run) for key, (_, run) in terrains.items()}
+    rec.save(str(tmp), default_blueprint=sweep_blueprint(list(groups), maps))
     try:
         rec.send_recording_name(f"sweep {col.root}")
         for metric in METRICS:
@@ -201,17 +207,32 @@ def write_sweep_recording(col: Collection, out: Path) -> dict:
             "maps": list(terrains)}
 
 
-def sweep_blueprint(col: Collection, groups: dict, gslug: dict, maps: list[str]) -> rrb.Blueprint:
-    """Maps on the left, one plot per metric on the right; every plot shows the whole run."""
+def colour_key(groups: list[str]) -> str:
+    """Which colour is which condition, for the views' titles (the legend would cover the plots)."""
+    if len(groups) == 1:
+        return ""
+    if len(groups) > KEY_MAX:
+        return f" ({len(groups)} conditions: hover a line for its name)"
+    return " (" + ", ".join(f"{COLOUR_NAMES[i % len(COLOUR_NAMES)]}: {g}" for i, g in enumerate(groups)) + ")"
+
+
+def sweep_blueprint(groups: list[str], maps: dict[str, str]) -> rrb.Blueprint:
+    """Maps on the left, one plot per metric on the right; every plot shows the whole run.
+
+    Legends stay hidden: with a line per seed plus the median band they covered most of each plot.
+    The titles say which colour is which condition; thin lines are seeds, dark ones the median
+    and quartiles; hovering a line names it."""
+    key = colour_key(groups)
     whole = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
     plots = [
-        rrb.TimeSeriesView(origin=metric, name=title, axis_x=rrb.TimeAxis(view_range=whole),
+        rrb.TimeSeriesView(origin=metric, name=title + key, axis_x=rrb.TimeAxis(view_range=whole),
                            time_ranges=rr.VisibleTimeRange("episode", start=rr.TimeRangeBoundary.infinite(),
                                                            end=rr.TimeRangeBoundary.infinite()),
-                           plot_legend=rrb.PlotLegend(visible=len(groups) <= 8))
+                           plot_legend=rrb.PlotLegend(visible=False))
         for metric, title in METRICS.items()
     ]
-    views = [rrb.Spatial2DView(origin=f"maps/{m}", name=f"final greedy paths: {m}") for m in maps]
+    views = [rrb.Spatial2DView(origin=f"maps/{m}", name=f"final greedy paths: {title}{key}")
+             for m, title in maps.items()]
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*views), rrb.Grid(*plots, grid_columns=2), column_shares=[1.0, 1.6]),
         rrb.BlueprintPanel(state="collapsed"),
