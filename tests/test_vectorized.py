@@ -204,11 +204,12 @@ def test_an_agent_does_not_depend_on_its_companions_or_their_number(tmp_path):
 # -- the launcher, end to end ------------------------------------------------------------------------
 def test_cli_sweep_writes_per_job_runs_that_analysis_evaluate_and_resume_accept(tmp_path):
     d = tmp_path / "sweep"
-    args = ["-m", *TINY, "seed=0,1,2", "hydra/launcher=vectorized", *FRAMES, "progress=false",
-            f"hydra.sweep.dir={d}"]
+    # two worker processes: the three jobs are cut into groups of 2 and 1 (results do not change)
+    args = ["-m", *TINY, "seed=0,1,2", "hydra/launcher=vectorized", "hydra.launcher.processes=2", *FRAMES,
+            "progress=false", f"hydra.sweep.dir={d}"]
     r = run_module("hopper_rl.run", *args)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "group 1/1: 3 agents" in r.stderr
+    assert "group 1/2: 2 agents (jobs 0, 1)" in r.stderr and "group 2/2: 1 agents (jobs 2)" in r.stderr
     for i in range(3):
         job = d / str(i)
         for name in ("summary.json", "episodes.csv", "evals.csv", "checkpoint.pt", "recording.rrd",

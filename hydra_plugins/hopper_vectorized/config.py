@@ -12,6 +12,7 @@ from hydra.core.config_store import ConfigStore
 class VectorizedLauncherConf:
     _target_: str = "hydra_plugins.hopper_vectorized.vectorized_launcher.VectorizedLauncher"
     max_agents: int = 128  # the largest group trained at once (larger sweeps are split)
+    processes: int = 1  # groups trained at once, each in its own process (one per core)
 
 
 ConfigStore.instance().store(group="hydra/launcher", name="hopper_vectorized", node=VectorizedLauncherConf,

@@ -52,11 +52,11 @@ class _Prepared:
 
 
 class VectorizedLauncher(Launcher):
-    def __init__(self, max_agents: int = 128) -> None:
+    def __init__(self, max_agents: int = 128, processes: int = 1) -> None:
         super().__init__()
-        if int(max_agents) < 1:
-            raise ValueError(f"hydra.launcher.max_agents must be >= 1, got {max_agents}")
-        self.max_agents = int(max_agents)
+        if int(max_agents) < 1 or int(processes) < 1:
+            raise ValueError(f"hydra.launcher.max_agents and .processes must be >= 1, got {max_agents}, {processes}")
+        self.max_agents, self.processes = int(max_agents), int(processes)
         self.config: DictConfig | None = None
         self.hydra_context: HydraContext | None = None
         self.task_function: TaskFunction | None = None
@@ -110,11 +110,8 @@ class VectorizedLauncher(Launcher):
         return [p.ret for p in prepared]
 
     def _train(self, prepared: list[_Prepared]) -> None:
-        import torch
-
         from hopper_rl.errors import HopperError
-        from hopper_rl.train.report import format_summary
-        from hopper_rl.train.vectorized import GroupInterrupted, finished_summary, group_key, train_group
+        from hopper_rl.train.vectorized import finished_summary, group_key
 
         todo: dict[str, list[_Prepared]] = {}
         for p in prepared:
@@ -129,30 +126,106 @@ class VectorizedLauncher(Launcher):
                 p.ret.return_value = summary
             else:
                 todo.setdefault(group_key(p.job.cfg), []).append(p)
-        groups = [g[i: i + self.max_agents] for g in todo.values() for i in range(0, len(g), self.max_agents)]
+        # with several processes, one big group is cut into one part per process (an agent's
+        # results do not depend on its group, so this changes nothing but the time)
+        total = sum(len(g) for g in todo.values())
+        size = min(self.max_agents, max(1, -(-total // self.processes)))
+        groups = [g[i: i + size] for g in todo.values() for i in range(0, len(g), size)]
         for n, group in enumerate(groups, 1):
-            torch.set_num_threads(int(group[0].job.cfg.threads))
             print(f"vectorized: group {n}/{len(groups)}: {len(group)} agents (jobs "
                   f"{', '.join(str(p.num) for p in group)})", file=sys.stderr)
-            try:
-                summaries = train_group([p.job for p in group])
-            except HopperError as exc:  # a setting the engine does not run: every job of the group failed
-                for p in group:
-                    _fail(p.job.run_dir, p.num, list(p.ret.overrides or []), p.job.run_name, exc)
-                    p.ret.return_value = None
-                continue
-            except GroupInterrupted as exc:
-                where = f"hydra.sweep.dir={self.config.hydra.sweep.dir}" if self.config else "the same sweep dir"
-                print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true "
-                      f"(finished jobs are kept, the interrupted group starts again)", file=sys.stderr)
-                sys.exit(exc.exit_code)
-            except KeyboardInterrupt:  # a second signal: stop at once
-                print("interrupted", file=sys.stderr)
-                sys.exit(128 + signal.SIGINT)
-            for p, summary in zip(group, summaries, strict=True):
+        if self.processes == 1 or len(groups) == 1:
+            for group in groups:
+                self._finish(group, _run_group([p.job for p in group]))
+        else:
+            self._run_in_processes(groups)
+
+    def _run_in_processes(self, groups: list[list[_Prepared]]) -> None:
+        """At most ``processes`` groups at a time, each in a fresh (spawned) process. The workers
+        sit in their own process groups and receive SIGINT/SIGTERM from here, once."""
+        import multiprocessing as mp
+        import queue as queues
+
+        from torchrl.checkpoint import StopOnSignal
+
+        ctx = mp.get_context("spawn")
+        queue = ctx.Queue()
+        pending, running, forwarded, stopped = list(enumerate(groups)), {}, False, None
+        with StopOnSignal() as stop:
+            while pending or running:
+                while pending and len(running) < self.processes and not stop.requested:
+                    n, group = pending.pop(0)
+                    proc = ctx.Process(target=_worker, args=([p.job for p in group], n, queue))
+                    proc.start()
+                    running[n] = proc
+                if stop.requested and not forwarded:
+                    for proc in running.values():
+                        os.kill(proc.pid, getattr(signal, str(stop.signal_name)))
+                    forwarded, pending = True, []
+                    stopped = ("interrupted", 128 + getattr(signal, str(stop.signal_name)),
+                               f"interrupted by {stop.signal_name}")
+                try:
+                    n, outcome = queue.get(timeout=0.5)
+                except queues.Empty:  # check the workers and the signals again
+                    for n, proc in list(running.items()):
+                        if not proc.is_alive() and proc.exitcode != 0:  # died without a result
+                            running.pop(n)
+                            if stopped is None:  # a crash, not a signal from here
+                                self._finish(groups[n], ("error", f"worker process exited with status {proc.exitcode}"))
+                    continue
+                running.pop(n).join()
+                if outcome[0] == "interrupted":
+                    stopped = stopped or outcome
+                else:
+                    self._finish(groups[n], outcome)
+        if stopped is not None:  # after every worker has ended: finished groups kept their outputs
+            self._finish([], stopped)
+
+    def _finish(self, group: list[_Prepared], outcome: tuple) -> None:
+        from hopper_rl.errors import HopperError
+        from hopper_rl.train.report import format_summary
+
+        kind = outcome[0]
+        if kind == "error":  # a setting the engine does not run: every job of the group failed
+            for p in group:
+                _fail(p.job.run_dir, p.num, list(p.ret.overrides or []), p.job.run_name, HopperError(outcome[1]))
+                p.ret.return_value = None
+        elif kind == "interrupted":
+            where = f"hydra.sweep.dir={self.config.hydra.sweep.dir}" if self.config else "the same sweep dir"
+            print(f"interrupted: {outcome[2]}; to continue, run the same command with {where} resume=true "
+                  f"(finished jobs are kept, the interrupted group starts again)", file=sys.stderr)
+            sys.exit(outcome[1])
+        else:
+            for p, summary in zip(group, outcome[1], strict=True):
                 p.ret.return_value = summary
                 progress = bool(p.job.cfg.progress)
                 print(format_summary(summary, p.job.run_dir), file=sys.stderr if progress else sys.stdout)
+
+
+def _run_group(jobs: list) -> tuple:
+    """Train one group here: ``("ok", summaries)``, ``("error", message)`` or
+    ``("interrupted", exit status, message)``."""
+    import torch
+
+    from hopper_rl.errors import HopperError
+    from hopper_rl.train.vectorized import GroupInterrupted, train_group
+
+    torch.set_num_threads(int(jobs[0].cfg.threads))
+    try:
+        return "ok", train_group(jobs)
+    except HopperError as exc:
+        return "error", str(exc)
+    except GroupInterrupted as exc:
+        return "interrupted", exc.exit_code, str(exc)
+    except KeyboardInterrupt:  # a second signal: stop at once
+        return "interrupted", 128 + signal.SIGINT, "interrupted"
+
+
+def _worker(jobs: list, n: int, queue: Any) -> None:
+    os.setpgrp()  # a terminal's Ctrl-C reaches the launcher only; it forwards the signal once
+    # until training installs its own handlers, SIGTERM ends the worker like the launcher's
+    signal.signal(signal.SIGTERM, lambda signum, _frame: sys.exit(128 + signum))
+    queue.put((n, _run_group(jobs)))
 
 
 def _fail(run_dir: Path, num: int, overrides: list[str], name: str, exc: Exception) -> None:

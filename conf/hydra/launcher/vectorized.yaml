@@ -6,3 +6,4 @@ defaults:
   - hopper_vectorized
 
 max_agents: 128
+processes: 1        # >1: a sweep's groups in that many processes at once (a single group is cut into as many parts)
