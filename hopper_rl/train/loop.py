@@ -6,11 +6,12 @@
 collected batch is ``env.num_envs * collector.steps_per_batch`` frames, followed by
 ``agent.updates_per_batch`` learning steps; the paper's agent is one rover, one frame, one update.
 
-Why our own loop and not TorchRL's ``DQNTrainer`` (``torchrl.trainers``): the trainer runs the same
-collector and loss, plus per-batch hooks (logging, reward tracking, progress bar, timing) through a
-generic hook registry; at one frame per batch that registry is paid per frame, and it gives the
-loop no place for what the run needs between collecting and learning (the accumulated Qtarget with
-the target net of the time, the episode tracker) without a hook per step. Measured in
+Why our own loop and not TorchRL's ``DQNTrainer`` (``torchrl.trainers``): driving the very same
+parts, the trainer ran no faster than this loop (49 against 45 frames/s in one benchmark run,
+within its noise) while doing less per frame (no accumulated Qtarget, episode tracking or greedy
+evaluations), so it brings the speed goal no closer; and what a run needs between collecting and
+learning (the Qtarget with the target net of the time, the episode tracker, the stopping rule)
+would each be a hook per step through its generic registry. Measured in
 ``benchmarks/results/pipeline_overhead.md`` (DQNTrainer row).
 
 Interruption and resume: SIGINT or SIGTERM during training (TorchRL's ``StopOnSignal``) is a
