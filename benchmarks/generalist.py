@@ -27,7 +27,7 @@ import platform
 import subprocess
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +42,6 @@ from hopper_rl.closed_loop import summarize as summarize_loop  # noqa: E402
 from hopper_rl.env.rules import Rewards  # noqa: E402
 from hopper_rl.oracle.replan import goal_reachable  # noqa: E402
 from hopper_rl.terrain import Terrain, discrete, perturb, surface_a, surface_b  # noqa: E402
-from hopper_rl.terrain.distribution import Distribution  # noqa: E402
 from hopper_rl.train.planner_eval import score, summarize  # noqa: E402
 
 PAPER = {
@@ -100,6 +99,31 @@ def loop_table(rows: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def warm_start_runs(frames: int, seed: int) -> dict:
+    """agent=fast on B from scratch and from ``+agent.init=pretrained``: frames until the greedy
+    path's energy is the oracle's (evals.csv), and the run's own wall seconds."""
+    import csv
+    import tempfile
+
+    out = {}
+    for name, extra in (("scratch", []), ("warm", ["+agent.init=pretrained"])):
+        with tempfile.TemporaryDirectory() as d:
+            cmd = [sys.executable, "-m", "hopper_rl.run", "agent=fast", "terrain=B", f"seed={seed}",
+                   f"collector.total_frames={frames}", "eval.every_frames=4096", "eval.stop_when_stable=0",
+                   "record.mode=off", "progress=false", f"hydra.run.dir={d}", *extra]
+            res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise SystemExit(f"error: {' '.join(cmd)} failed: {res.stderr.strip().splitlines()[-1]}")
+            rows = list(csv.DictReader(open(Path(d) / "evals.csv")))
+            first = next((int(r["frames"]) for r in rows if r["energy_gap"] not in ("", "inf")
+                          and abs(float(r["energy_gap"])) < 1e-9), None)
+            summary = json.loads((Path(d) / "summary.json").read_text())
+            out[name] = {"first_optimal_frames": first, "evaluations": len(rows),
+                         "gap_at_first_eval": rows[0]["energy_gap"] if rows else None,
+                         "wall_seconds": summary.get("wall_seconds")}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(ROOT / "checkpoints" / "pretrained.pt"))
@@ -107,6 +131,7 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=30, help="random start/target pairs per paper map")
     ap.add_argument("--episodes", type=int, default=50, help="closed-loop truth seeds per believed map")
     ap.add_argument("--radius", type=float, default=2.0)
+    ap.add_argument("--warm-frames", type=int, default=65536, help="agent=fast frames per warm-start run (0: skip)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -134,6 +159,8 @@ def main() -> None:
             for i, t in enumerate(sets["square30"][: args.episodes])]
     loops["30x30 test map -> it +4%"] = summarize_loop(rows)
     result["closed_loop"] = loops
+    if args.warm_frames:
+        result["warm_start"] = warm_start_runs(args.warm_frames, 0)
     result["seconds"] = round(time.perf_counter() - t0, 1)
     load_after = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     out = Path(args.out)
@@ -143,7 +170,7 @@ def main() -> None:
     lines = [
         "# Pre-trained planner (issue 12): zero-shot on unseen maps, and closed loop on a wrong map",
         "",
-        f"Measured {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC on {platform.machine()} "
+        f"Measured {datetime.now(UTC):%Y-%m-%d %H:%M} UTC on {platform.machine()} "
         f"({len(__import__('os').sched_getaffinity(0))} cores, shared with other engineers), one torch thread. "
         f"Load before: `{load_before}`; after: `{load_after}`. Benchmark wall time {result['seconds']} s.",
         f"Command: `python benchmarks/generalist.py {' '.join(sys.argv[1:])}`. Raw numbers: `generalist.json`.",
@@ -188,6 +215,20 @@ def main() -> None:
         "",
         loop_table(loops),
         "",
+    ]
+    if "warm_start" in result:
+        w = result["warm_start"]
+        lines += [
+            f"## Warm start: agent=fast on B, {args.warm_frames} frames, seed 0 (greedy evaluation every 4096 frames)",
+            "",
+            "| start | frames to the first min-energy greedy path | energy gap at the first evaluation | "
+            "run wall seconds |",
+            "|---|---|---|---|",
+            *[f"| {k} | {v['first_optimal_frames']} | {v['gap_at_first_eval']} | {v['wall_seconds']} |"
+              for k, v in w.items()],
+            "",
+        ]
+    lines += [
         "## Training curve (the checkpoint's own, on the first mixed test maps)",
         "",
         "| step | training maps seen | seconds | loss | reach | exact | mean excess |",

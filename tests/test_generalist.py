@@ -92,8 +92,9 @@ def test_distribution_test_split_disjoint_from_training_and_reachable():
     dist = Distribution(seed=3)
     test = dist.split("test", 12, goal_reachable)
     test_prints = {fingerprint(t.levels) for t in test}
-    train = dist.split("train", 30, goal_reachable, exclude=test_prints | paper_fingerprints())
+    train = dist.split("train", 30, goal_reachable)  # disjoint seed streams, even before exclusion
     assert not test_prints & {fingerprint(t.levels) for t in train}
+    assert not paper_fingerprints() & {fingerprint(t.levels) for t in train}
     for t in test + train:
         assert 16 <= t.height <= 40 and 16 <= t.width <= 40
         best = min_energy_path(build_model(t))  # the oracle: the goal is reachable
