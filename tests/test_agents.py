@@ -291,3 +291,21 @@ def test_target_equals_online_exactly_at_calls_k_2k_and_differs_between():
         for name, params in targets.items():
             same = all(torch.equal(p, q) for p, q in zip(online(), params(), strict=True))
             assert same == (call % k == 0), (name, call)
+
+
+def test_training_core_reads_no_private_attribute_of_another_object():
+    # TorchRL's private attributes (a collector's _carrier, a replay buffer's _sampler/_writer/_rng)
+    # change without notice between releases; the training core uses public state_dicts instead.
+    import re
+
+    import hopper_rl
+
+    root = Path(hopper_rl.__file__).parent
+    own = [root / "train" / n for n in ("build.py", "loop.py", "state.py", "sinks.py", "checkpoint.py",
+                                        "metrics.py", "evaluation.py", "inputs.py", "report.py")]
+    own += [root / "agents" / n for n in ("loss.py", "learning.py", "networks.py", "replay.py", "__init__.py")]
+    private = re.compile(r"(?<![\w.])(?!self\b|cls\b)[A-Za-z_]\w*(?:\(\))?(?:\.\w+)*\._[a-z]\w*")
+    hits = [f"{path.name}:{i}: {m.group(0)}" for path in own
+            for i, line in enumerate(path.read_text().splitlines(), 1)
+            for m in private.finditer(line.split("#")[0])]
+    assert hits == []
