@@ -393,6 +393,9 @@ def _greedy(policy: dict[tuple[int, int], int], gamma: float = 0.5, max_steps: i
     ("goal", {(0, 0): RIGHT, (1, 0): RIGHT, (2, 0): DOWN}, None,
      ([(0, 0), (1, 0), (2, 0), (2, 1)], True, 0.15, 3, 2.4375)),
     ("loop", {(0, 0): RIGHT, (1, 0): LEFT}, None, ([(0, 0), (1, 0), (0, 0)], False, None, 2, 0.0)),
+    # a loop that does not pass the start again: (1, 0) is seen twice; 0 + 0.5 (-0.1) + 0.25 (-0.05)
+    ("loop past the start", {(0, 0): RIGHT, (1, 0): RIGHT, (2, 0): LEFT}, None,
+     ([(0, 0), (1, 0), (2, 0), (1, 0)], False, None, 3, -0.0625)),
     ("blocked", {(0, 0): UP}, None, ([(0, 0), (0, 0)], False, None, 1, 0.0)),
     ("hazard", {(0, 0): RIGHT, (1, 0): DOWN}, None, ([(0, 0), (1, 0), (1, 1)], False, None, 2, -2.5)),
     ("step cap", {(0, 0): RIGHT, (1, 0): RIGHT, (2, 0): DOWN}, 2, ([(0, 0), (1, 0), (2, 0)], False, None, 2, -0.05)),
@@ -404,6 +407,16 @@ def test_greedy_rollout_exact(case, policy, max_steps, expected):
     assert (g.path, g.reached, g.energy, g.steps) == (path, reached, energy, steps)
     assert g.discounted_return == pytest.approx(ret)
     assert g.to_json()["path"] == [list(c) for c in path]
+
+
+def test_greedy_rollout_energy_of_a_walk_is_plus_zero():
+    env = HopperEnv(Terrain(LEVELS, (0, 0), (1, 0)), rewards=Rewards(), observation="index")
+    table = QTable(6)
+    with torch.no_grad():
+        table.q[0, RIGHT] = 1.0
+    g = greedy_rollout(greedy_q_table(table, env), env, gamma=0.9)
+    assert g.reached and g.path == [(0, 0), (1, 0)] and g.energy == 0.0
+    assert math.copysign(1.0, g.energy) == 1.0  # 0.0, not -0.0 (it is printed and compared as JSON)
 
 
 def test_greedy_rollout_energy_excludes_the_goal_reward_whatever_its_size():
