@@ -31,6 +31,8 @@ eval:
   every_frames: 1000        # greedy-path evaluation period (frames)
   stop_when_stable: 0       # stop once the greedy path reached the goal and stayed the same for this many evaluations (0: never)
   value_tol: null           # ... and, if set, the start cell's value (max_a Q) moved no more than this between them
+  stop_rule: stable         # stable (the rule above) | fixed_point (Q a Bellman fixed point, within value_tol, over every move that could beat the start: hopper_rl/train/stopping.py)
+  max_steps: null           # greedy-path cap: null = env.max_steps (the episode cap); 0 = until it ends or revisits a cell
 
 record:
   mode: save                # off | save | spawn | connect | serve

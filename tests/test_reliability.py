@@ -382,13 +382,14 @@ def test_another_seed_gives_another_run(tmp_path):
 # =============================================================================================
 # Interruption and resume, in-process: the resumed run ends exactly where the uninterrupted one does
 # =============================================================================================
+NO_STOP = ["eval.stop_rule=stable", "eval.stop_when_stable=0"]  # run to total_frames: the signal must come first
 RESUME_CASES = {
     "paper agent, prioritized, SIGINT": (["agent=double_dueling", "replay=prioritized", *PAPER_SMALL],
                                          (signal.SIGINT,), 1),
     "dqn, 4 rovers from random starts, SIGTERM": (["agent=dqn", "replay=uniform", *PAPER_SMALL, "env.num_envs=4",
                                                    "env.start_mode=random"], (signal.SIGTERM,), 1),
-    "fast, uniform, interrupted twice": (["agent=fast", *FAST_SMALL, "eval.stop_when_stable=0"], (signal.SIGINT,), 2),
-    "fast, prioritized, SIGTERM": (["agent=fast", "replay=prioritized", *FAST_SMALL, "eval.stop_when_stable=0"],
+    "fast, uniform, interrupted twice": (["agent=fast", *FAST_SMALL, *NO_STOP], (signal.SIGINT,), 2),
+    "fast, prioritized, SIGTERM": (["agent=fast", "replay=prioritized", *FAST_SMALL, *NO_STOP],
                                    (signal.SIGTERM,), 1),
     # issue 11's readings: the segment sampler's trees and generator, the env's slip draws
     "paper readings (segments, slip, Eq. 14 head, layers per level), SIGINT": (

@@ -9,7 +9,7 @@ import torch
 
 from hopper_rl.env.rules import Rewards, transition_table
 from hopper_rl.errors import HopperError
-from hopper_rl.train.stopping import TransitionModel, start_cells
+from hopper_rl.train.stopping import TransitionModel, optimistic_q
 
 # agent=fast's learning reward: 20 x move reward - 0.02 per step, goal 0, hazard -1000
 LEARNING = Rewards(walk=-0.02, roll=20 * -0.05 - 0.02, hop=20 * -0.1 - 0.02, goal=0.0, hazard=-1000.0)
@@ -55,7 +55,7 @@ def test_optimal_q_is_the_fixed_point_and_everything_is_covered():
     # by hand: from the start, right is a +2 cliff (hazard); the route goes round it through row 1:
     # (0,0) -down-> (0,1) walk, -right-> (1,1) hop, -right-> (2,1) roll, -up-> (2,0) walk + goal (0)
     assert q[index(START)].max() == pytest.approx(-0.02 - 2.02 - 1.02 - 0.02)
-    check = full_model(t).check(torch.as_tensor(q), 1.0, start_cells(6, index(GOAL), index(START), "fixed"))
+    check = full_model(t).check(torch.as_tensor(q), 1.0, index(START))
     assert check.covered and check.untried == 0
     assert check.residual == pytest.approx(0.0, abs=1e-12)
     assert check.holds(1e-9)
@@ -65,9 +65,9 @@ def test_a_value_still_on_its_way_is_not_a_fixed_point():
     t = table()
     q = optimal_q(t)
     q[index((0, 1)), 3] -= 0.5  # the start's route is seen as worse than it is: not settled
-    check = full_model(t).check(torch.as_tensor(q), 1.0, torch.tensor([index(START)]))
-    assert check.covered
+    check = full_model(t).check(torch.as_tensor(q), 1.0, index(START))
     assert check.residual == pytest.approx(0.5)
+    assert not check.covered  # the greedy path now turns back up to the start: a loop
     assert not check.holds(1e-3)
 
 
@@ -79,10 +79,11 @@ def test_an_untried_action_on_a_reachable_cell_blocks_the_stop():
             if (s, a) == (index((2, 1)), 1):  # (2,1) -down-> never tried; (2,1) is on the route
                 continue
             model.observe(torch.tensor([s]), torch.tensor([a]), torch.tensor([int(t.next_state[s, a])]),
-                          torch.tensor([float(t.reward[s, a])]), torch.tensor([bool(t.terminal[s, a])]))
-    check = model.check(torch.as_tensor(optimal_q(t)), 1.0, torch.tensor([index(START)]))
+                          torch.tensor([float(t.reward[s, a])], dtype=torch.float64),
+                          torch.tensor([bool(t.terminal[s, a])]))
+    check = model.check(torch.as_tensor(optimal_q(t)), 1.0, index(START))
     assert check.untried == 1 and not check.covered and not check.holds(1.0)
-    assert check.reachable_cells == 5  # every cell but the cliff (1,0), which only hazard moves enter
+    assert check.reachable_cells == 5  # every cell but the goal, which only terminal moves enter
 
 
 def test_cells_behind_terminal_moves_need_not_be_tried():
@@ -92,15 +93,11 @@ def test_cells_behind_terminal_moves_need_not_be_tried():
     s = index(START)
     for a in range(4):
         model.observe(torch.tensor([s]), torch.tensor([a]), torch.tensor([int(t.next_state[s, a])]),
-                      torch.tensor([float(t.reward[s, a])]), torch.tensor([bool(t.terminal[s, a])]))
+                      torch.tensor([float(t.reward[s, a])], dtype=torch.float64),
+                          torch.tensor([bool(t.terminal[s, a])]))
     reach = model.reachable(torch.tensor([s]))
     assert reach.nonzero().flatten().tolist() == sorted({s, index((0, 1))})
-    assert model.check(torch.as_tensor(optimal_q(t)), 1.0, torch.tensor([s])).untried == 4
-
-
-def test_random_starts_cover_every_cell_but_the_goal():
-    assert start_cells(6, 2, 0, "random").tolist() == [0, 1, 3, 4, 5]
-    assert start_cells(6, 2, 4, "fixed").tolist() == [4]
+    assert model.check(torch.as_tensor(optimal_q(t)), 1.0, s).untried == 4
 
 
 def test_contradicting_observations_are_refused():
@@ -111,7 +108,7 @@ def test_contradicting_observations_are_refused():
     assert model.contradictions == 0
     model.observe(*one, torch.tensor([4]), torch.tensor([-0.02]), torch.tensor([False]))  # a slip
     with pytest.raises(HopperError, match="deterministic"):
-        model.check(torch.zeros(6, 4), 1.0, torch.tensor([0]))
+        model.check(torch.zeros(6, 4), 1.0, 0)
 
 
 def test_state_dict_round_trip():
@@ -119,4 +116,63 @@ def test_state_dict_round_trip():
     copy = TransitionModel(6)
     copy.load_state_dict(model.state_dict())
     q = torch.as_tensor(optimal_q(table()))
-    assert copy.check(q, 1.0, torch.tensor([0])) == model.check(q, 1.0, torch.tensor([0]))
+    assert copy.check(q, 1.0, 0) == model.check(q, 1.0, 0)
+
+
+def test_optimistic_bound_by_hand():
+    # 2 x 3 grid, goal (2, 0); per-move reward at most -0.02, goal reward 0
+    upper = optimistic_q(2, 3, GOAL, -0.02, 0.0)
+    # from (0,1): up -> (0,0), 1 move + |0-2|+|0-0| = 3 moves; right -> (1,1): 1 + 1 + 1 = 3; left is off the map
+    # (stays on (0,1)): 1 + 2 + 1 = 4; from (1,0): right enters the goal: 1 move
+    assert upper[index((0, 1))].tolist() == pytest.approx([-0.06, -0.08, -0.08, -0.06])
+    assert upper[index((1, 0)), 3] == pytest.approx(-0.02)
+    with pytest.raises(HopperError, match="negative"):
+        optimistic_q(2, 3, GOAL, 0.0, 0.0)
+
+
+def one_by_one(model: TransitionModel, t, pairs) -> None:
+    for s, a in pairs:
+        model.observe(torch.tensor([s]), torch.tensor([a]), torch.tensor([int(t.next_state[s, a])]),
+                      torch.tensor([float(t.reward[s, a])], dtype=torch.float64),
+                          torch.tensor([bool(t.terminal[s, a])]))
+
+
+def test_untried_moves_that_cannot_beat_the_start_do_not_block_the_stop():
+    t = table()
+    q = optimal_q(t)  # start's value -3.08 (the detour round the cliff)
+    upper = optimistic_q(2, 3, GOAL, -0.02, 0.0)
+    everything = [(s, a) for s in range(6) for a in range(4)]
+    # (2,1) -down-> is off the map (stays): its best case is -0.02 - 0.02 = -0.04 after reaching (2,1),
+    # where the best known return from the start is -3.06: -3.10 < -3.08, it cannot beat the start.
+    model = TransitionModel(6)
+    one_by_one(model, t, [p for p in everything if p != (index((2, 1)), 1)])
+    check = model.check(torch.as_tensor(q), 1.0, index(START), upper)
+    assert check.untried == 1 and check.open == 0 and check.covered and check.holds(1e-9)
+    # (0,0) -right-> (the cliff) untried: its best case (-0.02 * 2 = -0.04 from the start) beats -3.08
+    model = TransitionModel(6)
+    one_by_one(model, t, [p for p in everything if p != (index(START), 3)])
+    check = model.check(torch.as_tensor(q), 1.0, index(START), upper)
+    assert check.untried == 1 and check.open == 1 and not check.holds(1.0)
+
+
+def test_wrong_values_where_no_better_path_can_pass_do_not_block_the_stop():
+    t = table()
+    q = optimal_q(t)
+    q[index((1, 0)), 0] = -999.0  # the cliff top's blocked move: reached at -4.06, at best -0.04 more
+    upper = optimistic_q(2, 3, GOAL, -0.02, 0.0)
+    assert full_model(t).check(torch.as_tensor(q), 1.0, index(START), upper).holds(1e-9)
+    assert full_model(t).check(torch.as_tensor(q), 1.0, index(START)).residual \
+        == pytest.approx(999 - 2.08)  # against -0.02 + V(1,0) = -0.02 - 2.06
+    q[index((0, 1)), 3] -= 0.5  # on the route: always checked
+    assert not full_model(t).check(torch.as_tensor(q), 1.0, index(START), upper).holds(1e-3)
+
+
+def test_best_returns_over_tried_moves():
+    t = table()
+    model = full_model(t)
+    g = model.best_returns(index(START))
+    assert g[index((0, 1))] == pytest.approx(-0.02)
+    assert g[index((1, 1))] == pytest.approx(-2.04)
+    assert g[index((2, 1))] == pytest.approx(-3.06)
+    assert g[index((1, 0))] == pytest.approx(-4.06)  # the cliff top, by a hop from (1,1)
+    assert g[index(GOAL)] == -float("inf")  # only terminal moves enter the goal

@@ -15,6 +15,17 @@ from hopper_rl.env.rules import Rewards, transition_table
 LEARNING_REWARD_KEY = ("next", "learning_reward")
 
 
+def learning_rewards(rewards: Rewards, agent: Any) -> Rewards | None:
+    """``agent.learning_reward`` applied to the environment's ``rewards`` (None: the agent learns
+    from the environment's own reward)."""
+    spec = agent.get("learning_reward")
+    if not spec:
+        return None
+    scale, cost = float(spec.move_scale), float(spec.step_cost)
+    return Rewards(walk=scale * rewards.walk - cost, roll=scale * rewards.roll - cost, hop=scale * rewards.hop - cost,
+                   goal=float(spec.goal), hazard=float(spec.hazard))
+
+
 def learning_reward_postproc(env: HopperEnv, agent: Any) -> tuple[Callable | None, str]:
     """The reward the agent learns from, as a collector ``postproc``, and its key.
 
@@ -26,13 +37,9 @@ def learning_reward_postproc(env: HopperEnv, agent: Any) -> tuple[Callable | Non
     (TorchRL's ``RewardScaling`` is affine in the whole reward, goal bonus included, so it cannot
     express this.) Its settings are checked in :mod:`hopper_rl.train.inputs`.
     """
-    spec = agent.get("learning_reward")
-    if not spec:
+    learning = learning_rewards(env.rewards, agent)
+    if learning is None:
         return None, "reward"
-    scale, cost = float(spec.move_scale), float(spec.step_cost)
-    r = env.rewards
-    learning = Rewards(walk=scale * r.walk - cost, roll=scale * r.roll - cost, hop=scale * r.hop - cost,
-                       goal=float(spec.goal), hazard=float(spec.hazard))
     t = env.terrain
     # terrain=body's optional gravity scales the learning move rewards too (step cost included)
     table = torch.as_tensor(transition_table(t.levels, t.goal, learning, env.off_map, cost_scale=t.cost_scale).reward,

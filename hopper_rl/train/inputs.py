@@ -25,6 +25,7 @@ from hopper_rl.terrain import Terrain, make_terrain
 # (tests/test_run.py checks that they agree).
 START_MODES = ("fixed", "random")  # hopper_env.START_MODES
 REPLAY_KINDS = ("uniform", "prioritized")  # agents.replay.make_replay
+STOP_RULES = ("stable", "fixed_point")  # hopper_rl.train.stopping.STOP_RULES, which would import torch
 OPTIMIZER_NAMES = ("adam", "rmsprop", "sgd")  # agents.loss.OPTIMIZERS
 ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
 LOSS_REDUCTIONS = ("mean", "sum")
@@ -82,6 +83,12 @@ def validate(cfg: DictConfig) -> None:
         (_integer(cfg, "eval.every_frames") > 0, "eval.every_frames must be > 0"),
         (_integer(cfg, "eval.stop_when_stable") >= 0, "eval.stop_when_stable must be >= 0"),
         (value_tol is None or _number(cfg, "eval.value_tol") >= 0, "eval.value_tol must be >= 0 or null"),
+        (_get(cfg, "eval.stop_rule") in STOP_RULES,
+         f"eval.stop_rule must be one of {STOP_RULES}, got {_get(cfg, 'eval.stop_rule')!r}"),
+        (_get(cfg, "eval.stop_rule") != "fixed_point" or value_tol is not None,
+         "eval.stop_rule=fixed_point needs eval.value_tol (the Bellman residual it accepts)"),
+        (_get(cfg, "eval.max_steps") is None or _integer(cfg, "eval.max_steps") >= 0,
+         f"eval.max_steps must be >= 0 or null, got {_get(cfg, 'eval.max_steps')}"),
         (_integer(cfg, "checkpoint.every_frames") >= 0,
          f"checkpoint.every_frames must be >= 0 (0: only at the end), got {_get(cfg, 'checkpoint.every_frames')}"),
         (_integer(cfg, "env.num_envs") >= 1, f"env.num_envs must be >= 1, got {_get(cfg, 'env.num_envs')}"),

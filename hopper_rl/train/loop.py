@@ -32,7 +32,7 @@ import os
 import signal
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,7 @@ from torchrl.collectors import Collector
 from tqdm import tqdm
 
 from hopper_rl.agents import anneal_beta, learning_reward_postproc, weight_duplicates
+from hopper_rl.agents.learning import learning_rewards
 from hopper_rl.errors import HopperError
 from hopper_rl.train.build import Parts, build, make_collector
 from hopper_rl.train.checkpoint import (
@@ -61,6 +62,7 @@ from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
 from hopper_rl.train.inputs import Inputs, prepare, validate
 from hopper_rl.train.sinks import EPISODES_CSV, EVALS_CSV, Sinks, check_csv_rows
 from hopper_rl.train.state import RunState
+from hopper_rl.train.stopping import observe, optimistic_q
 
 # learning_reward_postproc and weight_duplicates live in hopper_rl.agents; re-exported for callers
 # that import them from here.
@@ -139,6 +141,8 @@ class Settings:
     dedup: bool
     stop_when_stable: int
     value_tol: float | None
+    stop_rule: str  # eval.stop_rule: stable | fixed_point (hopper_rl/train/stopping.py)
+    eval_max_steps: int | None  # greedy-path cap (None: the episode cap; 0: until it ends or revisits a cell)
     gamma: float
     beta: BetaSchedule  # replay.beta -> replay.beta_end (read by anneal_beta)
 
@@ -149,7 +153,9 @@ class Settings:
         return cls(int(cfg.collector.total_frames), int(cfg.eval.every_frames), int(cfg.checkpoint.every_frames),
                    max(int(a.learning_starts), int(a.batch_size)), int(a.updates_per_batch),
                    int(a.target_update_interval), bool(a.get("dedup_weights", False)), int(cfg.eval.stop_when_stable),
-                   None if tol is None else float(tol), float(a.gamma), BetaSchedule.of(cfg.replay))
+                   None if tol is None else float(tol), str(cfg.eval.get("stop_rule", "stable")),
+                   None if cfg.eval.get("max_steps") is None else int(cfg.eval.max_steps),
+                   float(a.gamma), BetaSchedule.of(cfg.replay))
 
 
 @dataclass(frozen=True)
@@ -182,6 +188,8 @@ class Run:
     stop: StopOnSignal
     t0: float = 0.0
     collector: Collector | None = None
+    upper: torch.Tensor | None = None  # eval.stop_rule=fixed_point: optimistic Q* of untried moves
+
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0
@@ -233,6 +241,8 @@ def run_loop(run: Run, sinks: Sinks) -> None:
         success = terminated & (nxt.get("cell") == goal).all(-1)
         frames_at = [p.frames + n * (t + 1) for t in range(batch.shape[1])]
         p.frames += batch.numel()
+        if st.model is not None:  # the fixed-point stopping rule's record of tried moves
+            observe(st.model, batch, parts.reward_key, run.inputs.terrain.width)
         learn(run)
         # -- per-episode metrics --------------------------------------------------------------------
         rows = st.tracker.update(nxt.get("reward").squeeze(-1), nxt.get("done").squeeze(-1), success, qtarget,
@@ -244,9 +254,7 @@ def run_loop(run: Run, sinks: Sinks) -> None:
         # -- greedy evaluation, stopping rule, checkpoints ------------------------------------------
         if p.frames >= p.next_eval:
             p.next_eval = (p.frames // s.eval_every + 1) * s.eval_every
-            evaluate(run, sinks)
-            if s.stop_when_stable and st.convergence.settled_for(s.value_tol) >= s.stop_when_stable:
-                st.stopped_early = True
+            st.stopped_early = should_stop(run, evaluate(run, sinks))
         bar.update(batch.numel())
         if bar.n >= s.total_frames or time.perf_counter() >= next_postfix:
             next_postfix = time.perf_counter() + POSTFIX_EVERY
@@ -267,11 +275,40 @@ def run_loop(run: Run, sinks: Sinks) -> None:
         raise TrainingInterrupted(stop.signum, p.frames, s.total_frames, run.run_dir / CHECKPOINT)
 
 
-def evaluate(run: Run, sinks: Sinks) -> None:
-    """The greedy path of the current Q network, scored against the oracle; logged."""
+def should_stop(run: Run, q_table: torch.Tensor) -> bool:
+    """The stopping rule (``eval.stop_rule``), after an evaluation. ``stable``: the greedy path
+    (and, with ``value_tol``, the start's value) unchanged for ``stop_when_stable`` evaluations (0:
+    never). ``fixed_point``: the greedy path reaches the goal and Q is a Bellman fixed point over
+    every move a path from the start can make, all of them tried (:mod:`hopper_rl.train.stopping`)."""
+    s, st = run.settings, run.state
+    if s.stop_rule == "fixed_point":
+        terrain = run.inputs.terrain
+        st.fixed_point = st.model.check(q_table, s.gamma, terrain.index(terrain.start), run.upper)
+        return bool(st.greedy.reached) and st.fixed_point.holds(s.value_tol)
+    return bool(s.stop_when_stable) and st.convergence.settled_for(s.value_tol) >= s.stop_when_stable
+
+
+def untried_bound(parts: Parts, agent: DictConfig, terrain: Any, gamma: float) -> torch.Tensor | None:
+    """Upper bounds on Q* of moves not yet tried (:func:`hopper_rl.train.stopping.optimistic_q`),
+    from the reward the agent learns from; None where no such bound holds (γ < 1, or a move that
+    costs nothing): then the fixed-point rule waits until every reachable move has been tried."""
+    rewards = learning_rewards(parts.env.rewards, agent) or parts.env.rewards
+    step = max(rewards.walk, rewards.roll, rewards.hop)
+    if gamma != 1.0 or not step < 0:
+        return None
+    if terrain.cost_scale is not None:  # gravity-scaled costs: the cheapest move is on the weakest gravity
+        step *= float(np.min(terrain.cost_scale))
+    return optimistic_q(terrain.height, terrain.width, terrain.goal, step, rewards.goal)
+
+
+def evaluate(run: Run, sinks: Sinks) -> torch.Tensor:
+    """The greedy path of the current Q network, scored against the oracle; logged. Returns the
+    Q table it was read from."""
     st, env, terrain, plan = run.state, run.parts.env, run.inputs.terrain, run.inputs.plan
     q_table = greedy_q_table(run.parts.qnet, env)
-    greedy = greedy_rollout(q_table, env, run.settings.gamma)
+    cap = run.settings.eval_max_steps
+    greedy = greedy_rollout(q_table, env, run.settings.gamma,
+                            max_steps=terrain.levels.size if cap == 0 else cap)
     new_values = q_table.max(-1).values
     change = value_change(st.values, new_values, terrain.index(terrain.start))
     st.greedy, st.values = greedy, new_values
@@ -282,6 +319,7 @@ def evaluate(run: Run, sinks: Sinks) -> None:
            "path": json.dumps([list(c) for c in greedy.path])}
     st.convergence.add({**row, "path": greedy.path, "reached": greedy.reached})
     sinks.evaluation(row, greedy.path, greedy.reached)
+    return q_table
 
 
 # -- checkpoints ------------------------------------------------------------------------------------
@@ -420,11 +458,14 @@ def start(cfg: DictConfig, run_dir: Path, run_name: str, inputs: Inputs, ckpt: d
     np.random.seed(int(cfg.seed))
     settings = Settings.of(cfg)
     parts = build(cfg, inputs)
-    state = RunState(parts.env.batch_size[0], inputs.terrain.start, settings.eval_every, settings.ckpt_every)
+    state = RunState(parts.env.batch_size[0], inputs.terrain.start, settings.eval_every, settings.ckpt_every,
+                     cells=inputs.terrain.levels.size if settings.stop_rule == "fixed_point" else None)
     resume = None if ckpt is None else ckpt["resume"]
     if resume is not None:
         restore(parts, state, ckpt, run_dir)
     run = Run(cfg, settings, run_dir, run_name, inputs, parts, state, stop)
+    if settings.stop_rule == "fixed_point":
+        run.upper = untried_bound(parts, cfg.agent, inputs.terrain, settings.gamma)
     rovers = None if resume is None else {"state": resume["env"]["state"], "steps": resume["env"]["steps"]}
     run.collector = make_collector(parts, settings.total_frames, rovers)
     sinks = None
@@ -471,4 +512,7 @@ def summarize(run: Run, wall: float) -> dict:
                    "discounted_optimum": plan.discounted.value,
                    "discounted_reaches_goal": plan.discounted.reaches_goal},
         "resumes": p.resumes,
+        # eval.stop_rule=fixed_point: what the last check found (null for the stable rule)
+        "stop_rule": run.settings.stop_rule,
+        "fixed_point": None if st.fixed_point is None else asdict(st.fixed_point),
     }

@@ -14,6 +14,7 @@ import torch
 
 from hopper_rl.train.evaluation import GreedyResult
 from hopper_rl.train.metrics import Convergence, EpisodeTracker
+from hopper_rl.train.stopping import FixedPointCheck, TransitionModel
 
 
 @dataclass
@@ -34,13 +35,17 @@ class Progress:
 class RunState:
     """Counters, the rovers' running episodes, and every greedy evaluation so far."""
 
-    def __init__(self, num_envs: int, start_cell: tuple[int, int], eval_every: int, ckpt_every: int) -> None:
+    def __init__(self, num_envs: int, start_cell: tuple[int, int], eval_every: int, ckpt_every: int,
+                 cells: int | None = None) -> None:
         self.progress = Progress(next_eval=eval_every, next_checkpoint=ckpt_every)
         self.tracker = EpisodeTracker(num_envs, start_cell)
         self.convergence = Convergence()
         self.greedy: GreedyResult | None = None
         self.values: torch.Tensor | None = None  # V = max_a Q per cell at the last evaluation
         self.stopped_early = False
+        # eval.stop_rule=fixed_point (``cells`` given): the moves tried so far, and the last check
+        self.model = None if cells is None else TransitionModel(cells)
+        self.fixed_point: FixedPointCheck | None = None
 
     def add_episodes(self, rows: list[dict]) -> None:
         """First success and the last 100 successes, from finished episodes' rows."""
@@ -52,10 +57,14 @@ class RunState:
 
     def state_dict(self) -> dict[str, Any]:
         return {"progress": asdict(self.progress), "tracker": self.tracker.state_dict(),
-                "evals": list(self.convergence.evals), "values": self.values, "greedy": self.greedy}
+                "evals": list(self.convergence.evals), "values": self.values, "greedy": self.greedy,
+                "model": None if self.model is None else self.model.state_dict(), "fixed_point": self.fixed_point}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.tracker.load_state_dict(state["tracker"])
         self.convergence.evals = list(state["evals"])
         self.values, self.greedy = state["values"], state["greedy"]
+        if self.model is not None:
+            self.model.load_state_dict(state["model"])
+        self.fixed_point = state["fixed_point"]
         self.progress = Progress(**state["progress"])

@@ -9,17 +9,30 @@ This rule stops only on evidence that no better route exists among everything th
 still learn, read off the agent's own experience (never the oracle):
 
 1. **Coverage.** :class:`TransitionModel` records, for each (cell, action) the rovers tried, the
-   next cell, the learning reward and whether the move ended the episode. Starting from the cells
-   episodes start in, the cells reachable through tried, non-terminal moves must have *every*
-   action tried: then the agent knows the whole part of the MDP its start cells can reach.
+   next cell, the learning reward and whether the move ended the episode. Starting from the
+   mission's start cell, the cells reachable through tried, non-terminal moves must have *every*
+   action tried: then the agent knows the whole part of the MDP that a path from the start can
+   enter. (Rovers that start anywhere, agent=fast's exploring starts, are only a way to get there:
+   a cell that the start cannot reach, say one walled in by cliffs, never holds the stop up.)
 2. **Fixed point.** The Q table is a fixed point of the Bellman optimality backup over those
    transitions: ``|Q(s,a) − (r + γ (1 − terminated) max_a' Q(s',a'))| ≤ tol`` for every tried
    (s, a) in that part.
 
 With γ = 1 and a strictly negative learning reward on every move (agent=fast's step cost), every
 cycle loses reward, so the backup has exactly one fixed point: the optimal Q of the known MDP,
-which by (1) is the true MDP's optimal Q on every cell the start can reach. Its greedy path is
-then optimal for the learning reward. Both checks cost a few table gathers per evaluation.
+which by (1) is the true MDP's optimal Q on every cell the start can reach. Its greedy path from
+the start is then optimal for the learning reward. Both checks cost a few table gathers per evaluation.
+
+Waiting for *every* action of every reachable cell to be tried is slow (a rarely visited corner
+holds the stop up for hundreds of thousands of frames), and most untried moves cannot matter. With
+γ = 1 and every move's learning reward at most ``r_max < 0`` (the agent's own reward function:
+agent=fast's step cost), an untried move (s, a) is harmless when even its best case cannot beat the
+start's value: every path from the start through it first follows tried moves to s (return at most
+``g(s)``, the best return over tried moves, computed here) and then needs at least
+``1 + |s' − goal|₁`` more moves (Manhattan distance from the cell it leads to on the grid), so it
+returns at most ``g(s) + (1 + |s' − goal|₁) r_max + goal reward`` (:func:`optimistic_q`). Only untried
+moves above the start's value block the stop. That bound uses the grid's geometry, the goal's
+position and the agent's reward function, never a level the rovers have not seen.
 
 The rule assumes deterministic moves (the paper's experiments): a (cell, action) seen with two
 different outcomes makes :meth:`TransitionModel.check` refuse, rather than stop on a wrong model.
@@ -31,7 +44,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 
+from hopper_rl.env.rules import ACTION_DELTAS
 from hopper_rl.errors import HopperError
 
 STOP_RULES = ("stable", "fixed_point")
@@ -39,10 +54,11 @@ STOP_RULES = ("stable", "fixed_point")
 
 @dataclass(frozen=True)
 class FixedPointCheck:
-    covered: bool            # every action of every cell reachable from the starts was tried
-    residual: float          # max Bellman residual over those tried (cell, action) pairs
-    reachable_cells: int     # cells reachable from the starts through tried non-terminal moves
-    untried: int             # (cell, action) pairs among them never tried
+    covered: bool            # no untried move could still beat the start's value, and the greedy path is known
+    residual: float          # max Bellman residual over the tried moves that could matter (and the greedy path's)
+    reachable_cells: int     # cells reachable from the start(s) through tried non-terminal moves
+    untried: int             # (cell, action) pairs among them never tried ...
+    open: int                # ... of which the optimistic bound says they might beat the start's value
 
     def holds(self, tol: float) -> bool:
         return self.covered and self.residual <= tol
@@ -88,20 +104,69 @@ class TransitionModel:
                 return mask
             mask = grown
 
-    def check(self, q_table: torch.Tensor, gamma: float, starts: torch.Tensor) -> FixedPointCheck:
-        """Coverage and Bellman residual of ``q_table`` ([cells, actions]) over the known part."""
+    def best_returns(self, start: int) -> torch.Tensor:
+        """g(s): the best return from ``start`` to each cell over tried non-terminal moves (-inf where
+        none reaches it). Bellman-Ford by whole-table relaxations; needs every tried move's reward < 0
+        (no gainful cycle), which :func:`optimistic_q`'s use guarantees."""
+        g = torch.full((self.cells,), -torch.inf, dtype=torch.float64)
+        g[start] = 0.0
+        live = self.tried & ~self.terminated
+        src = torch.arange(self.cells).unsqueeze(-1).expand_as(live)[live]
+        dst, reward = self.next_state[live], self.reward[live]
+        for _ in range(self.cells):
+            new = g.scatter_reduce(0, dst, g[src] + reward, reduce="amax")
+            if bool((new == g).all()):
+                break
+            g = new
+        return g
+
+    def greedy_pairs(self, q: torch.Tensor, start: int) -> tuple[torch.Tensor, bool]:
+        """The (cell, action) pairs of the greedy path from ``start`` through the known moves, and
+        whether it reaches a terminal move over tried pairs only (not: an untried pair or a loop)."""
+        on_path = torch.zeros_like(self.tried)
+        policy = q.argmax(-1).tolist()
+        s, seen = start, set()
+        while s not in seen:
+            seen.add(s)
+            a = policy[s]
+            on_path[s, a] = True
+            if not bool(self.tried[s, a]):
+                return on_path, False
+            if bool(self.terminated[s, a]):
+                return on_path, True
+            s = int(self.next_state[s, a])
+        return on_path, False
+
+    def check(self, q_table: torch.Tensor, gamma: float, start: int,
+              upper: torch.Tensor | None = None) -> FixedPointCheck:
+        """Coverage and Bellman residual of ``q_table`` ([cells, actions]) over the part of the MDP
+        reachable from ``start`` (a flat cell index) that could still matter.
+
+        ``upper`` (:func:`optimistic_q`; None: no bound, every move counts) bounds Q* from above. A
+        move (s, a) can lie on a path that beats the start's value ``V = max_a Q(start, a)`` only if
+        ``g(s) + upper(s, a) ≥ V`` (g: :meth:`best_returns`): untried such moves are *open* and block
+        the stop; tried ones, and the greedy path's own moves, must satisfy the Bellman equation. Then
+        no path beats V (along a better path every move would be such a move, and the equations
+        chain up to ``Q(start, ·) ≥`` its return), and the greedy path earns exactly V."""
         if self.contradictions:
             raise HopperError(f"eval.stop_rule=fixed_point needs deterministic moves, but {self.contradictions} "
                               "observed transitions disagreed with earlier ones")
         q = q_table.detach().double()
-        cells = self.reachable(starts)
-        untried = int((~self.tried[cells]).sum())
-        pairs = cells.unsqueeze(-1) & self.tried
-        best_next = q.max(-1).values[self.next_state]
-        target = self.reward + gamma * (~self.terminated).double() * best_next
-        residual = float((q - target).abs()[pairs].max()) if bool(pairs.any()) else float("inf")
-        return FixedPointCheck(covered=untried == 0, residual=residual,
-                               reachable_cells=int(cells.sum()), untried=untried)
+        v = q.max(-1).values
+        cells = self.reachable(torch.tensor([start])).unsqueeze(-1)
+        untried, tried = cells & ~self.tried, cells & self.tried
+        if upper is None:
+            hope = torch.ones_like(self.tried)
+        else:
+            hope = self.best_returns(start).unsqueeze(-1) + upper.double() >= v[start] - 1e-9
+        on_path, path_known = self.greedy_pairs(q, start)
+        open_pairs = (untried & hope) | (on_path & ~self.tried)
+        relevant = (tried & hope) | (on_path & self.tried)
+        target = self.reward + gamma * (~self.terminated).double() * v[self.next_state]
+        residual = float((q - target).abs()[relevant].max()) if bool(relevant.any()) else float("inf")
+        n_open = int(open_pairs.sum())
+        return FixedPointCheck(covered=n_open == 0 and path_known, residual=residual,
+                               reachable_cells=int(cells.sum()), untried=int(untried.sum()), open=n_open)
 
     def state_dict(self) -> dict[str, Any]:
         return {"tried": self.tried.clone(), "next_state": self.next_state.clone(), "reward": self.reward.clone(),
@@ -113,8 +178,28 @@ class TransitionModel:
         self.contradictions = int(state["contradictions"])
 
 
-def start_cells(cells: int, goal: int, start: int, start_mode: str) -> torch.Tensor:
-    """Flat indices of the cells an episode can start in (``env.start_mode``)."""
-    if start_mode == "random":
-        return torch.tensor([c for c in range(cells) if c != goal], dtype=torch.int64)
-    return torch.tensor([start], dtype=torch.int64)
+def optimistic_q(height: int, width: int, goal: tuple[int, int], step_reward: float,
+                 goal_reward: float) -> torch.Tensor:
+    """Upper bounds on Q*(s, a) ([cells, 4], γ = 1) from geometry alone: the move to the grid
+    neighbour s' (s itself off the map) and at least ``|s' − goal|₁`` more, each earning at most
+    ``step_reward`` (< 0), plus the goal reward. Actions are ``hopper_rl.env.rules.ACTION_DELTAS``."""
+    if not step_reward < 0:
+        raise HopperError(f"optimistic_q needs a negative per-move reward bound, got {step_reward}")
+    ys, xs = torch.meshgrid(torch.arange(height), torch.arange(width), indexing="ij")
+    xs, ys = xs.reshape(-1, 1), ys.reshape(-1, 1)
+    deltas = torch.tensor(ACTION_DELTAS)
+    nx, ny = xs + deltas[:, 0], ys + deltas[:, 1]
+    inside = (nx >= 0) & (nx < width) & (ny >= 0) & (ny < height)
+    nx, ny = torch.where(inside, nx, xs), torch.where(inside, ny, ys)
+    steps = 1 + (nx - goal[0]).abs() + (ny - goal[1]).abs()
+    return steps.double() * step_reward + goal_reward
+
+
+def observe(model: TransitionModel, batch: TensorDictBase, reward_key: str, width: int) -> None:
+    """Record a collected batch (the collector's keys: ``cell``, ``action``, and under ``next``
+    ``cell``, ``terminated`` and the learning reward ``reward_key``) in ``model``."""
+    nxt = batch.get("next")
+    here, there = batch.get("cell"), nxt.get("cell")
+    model.observe(here[..., 1] * width + here[..., 0], batch.get("action"), there[..., 1] * width + there[..., 0],
+                  nxt.get(reward_key), nxt.get("terminated"))
+
