@@ -292,3 +292,12 @@ def test_recording_holds_map_path_and_value_per_step(tmp_path):
     assert len(strips[-1][1][0]) == n  # the last step shows the whole path
     crosses = component_values(out, "map/contradicted", "LineStrips2D:strips", timeline="step")
     assert len(crosses[0][1]) == 2 * 2 and len(crosses[-1][1]) == 0  # two wrong cells, two strokes each
+
+
+def test_closed_loop_entry_refuses_bad_settings():
+    from hopper_rl.closed_loop import main_impl
+
+    for override, message in (("sense_radius=0", "sense_radius"), ("episodes=0", "episodes"),
+                              ("checkpoint=/nonexistent.pt", "not found")):
+        with pytest.raises(HopperError, match=message):
+            main_impl(compose_cfg(override, config_name="closed_loop"))
