@@ -103,8 +103,8 @@ def main() -> None:
             print(json.dumps(row), flush=True)
             with out.with_suffix(".jsonl").open("a" if len(rows) > 1 else "w") as f:
                 f.write(json.dumps(row) + "\n")
-    load = "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
-    out.with_suffix(".md").write_text(table(rows, skipped, args.rule, load))
+            load = "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
+            out.with_suffix(".md").write_text(table(rows, skipped, args.rule, load))  # so far, if stopped early
     print(table(rows, skipped, args.rule, load))
 
 
