@@ -249,10 +249,10 @@ def test_cli_bad_jobs_fail_alone_with_one_line_and_exit_2(tmp_path):
     assert r.stderr.strip().splitlines()[-1].startswith("error: 1 sweep job(s) failed")
     # a setting the engine does not run: every job of the group fails with one line naming it
     u = run_module("hopper_rl.run", "-m", *TINY, "seed=0,1", "env.num_envs=4", "hydra/launcher=vectorized",
-                   "progress=false", "record.mode=off", f"hydra.sweep.dir={tmp_path / 'fast'}")
+                   "progress=false", "record.mode=serve", f"hydra.sweep.dir={tmp_path / 'fast'}")
     assert u.returncode == 2 and "Traceback" not in u.stderr, u.stderr[-3000:]
     error = json.loads((tmp_path / "fast" / "0" / "failed.json").read_text())["error"]
-    assert "does not support env.num_envs=4" in error
+    assert "does not support env.num_envs=4" in error and "record.mode=serve" in error
     assert np.array([(tmp_path / "fast" / str(i) / "failed.json").exists() for i in range(2)]).all()
 
 
