@@ -341,8 +341,10 @@ def test_duplicate_weights_on_a_non_square_map():
     # On a 2-wide, 3-high map (1, 0) and (0, 2) are states 1 and 4; an x/y swap (x * W + y) would
     # make both state 2 and count them as copies of one entry. (On a map wider than high a swap
     # stays one-to-one, and the weights could not tell.)
+    # A key that is not one-to-one in (state, action), e.g. state / 4 + action, would also merge
+    # ((0, 2), up) with ((0, 0), down).
     cells = [(1, 0), (0, 2), (1, 0), (1, 2), (1, 2), (1, 2), (1, 2), (0, 0)]
-    actions = [0, 0, 0, 3, 3, 3, 1, 0]
+    actions = [0, 0, 0, 3, 3, 3, 1, 1]
     sample = TensorDict({"cell": torch.tensor(cells), "action": torch.tensor(actions)}, batch_size=[8])
     weight_duplicates(sample, width=2)
     assert sample["priority_weight"].tolist() == pytest.approx([0.5, 1.0, 0.5, 1 / 3, 1 / 3, 1 / 3, 1.0, 1.0])
