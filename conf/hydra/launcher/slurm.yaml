@@ -1,5 +1,7 @@
-# hydra/launcher=slurm: one Slurm array job per sweep (hydra-submitit-launcher). Not runnable on
-# this machine (no Slurm); hydra/launcher=isolated runs the same submitit code path locally.
+# hydra/launcher=slurm: one Slurm array job per sweep (hydra-submitit-launcher). Run here on a
+# single-node Slurm cluster started by scripts/slurm_local.sh (a failing job, a pre-empted and
+# resumed one; log: benchmarks/results/slurm_run.log); hydra/launcher=isolated runs the same
+# submitit code path without Slurm. For your cluster: partition, account, setup (activate the venv).
 #   python -m hopper_rl.run -m hydra/launcher=slurm hydra.launcher.partition=cpu \
 #       +exp=perturb1pct,perturb2pct,perturb3pct,perturb4pct seed=0,1,2,3,4
 defaults:
