@@ -6,6 +6,7 @@ import json
 
 from conftest import run_module
 from helpers import TINY
+from tqdm import tqdm
 
 from hopper_rl.sweep_progress import job_frames, last_frames, sweep_frames
 
@@ -49,8 +50,8 @@ def test_one_bar_for_a_joblib_sweep_and_its_end_screen(tmp_path):
     assert bars, r.stderr[-2000:]
     # one bar, the sweep's: no job drew its own
     assert all(line.startswith("sweep of 2 jobs") for line in bars), bars
-    total = sum(s["frames"] for s in summaries)
-    assert "2/2 jobs done" in bars[-1] and "100%" in bars[-1] and f"{total / 1000:.1f}k/{total / 1000:.1f}k" in bars[-1]
+    total = tqdm.format_sizeof(sum(s["frames"] for s in summaries))  # as the bar prints it (unit_scale)
+    assert "2/2 jobs done" in bars[-1] and "100%" in bars[-1] and f"{total}/{total}" in bars[-1]
     # the end screen: every job against the oracle, and where to look
     screen = r.stderr[r.stderr.index("hopper_rl sweep: 2 job(s)"):]
     assert "optimum   : detour6: min energy 0.0 in 13 steps" in screen
