@@ -21,8 +21,10 @@ leaves no checkpoints, so resuming it trains its jobs again from the start, to t
 import json
 import logging
 import os
+import pickle
 import signal
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -151,13 +153,19 @@ class VectorizedLauncher(Launcher):
         ctx = mp.get_context("spawn")
         queue = ctx.Queue()
         pending, running, forwarded, stopped = list(enumerate(groups)), {}, False, None
+        files: dict[int, str] = {}
         with StopOnSignal() as stop:
             while pending or running:
                 while pending and len(running) < self.processes and not stop.requested:
                     n, group = pending.pop(0)
-                    proc = ctx.Process(target=_worker, args=([p.job for p in group], n, queue))
+                    # the jobs go through a file, not the spawn pipe: CPython's parent blocks for
+                    # ever writing a large payload to a child that died while reading it
+                    fd, path = tempfile.mkstemp(prefix="vectorized_group_", suffix=".pkl")
+                    with os.fdopen(fd, "wb") as f:
+                        pickle.dump([p.job for p in group], f)
+                    proc = ctx.Process(target=_worker, args=(path, n, queue))
                     proc.start()
-                    running[n] = proc
+                    running[n], files[n] = proc, path
                 if stop.requested and not forwarded:
                     for proc in running.values():
                         os.kill(proc.pid, getattr(signal, str(stop.signal_name)))
@@ -178,6 +186,8 @@ class VectorizedLauncher(Launcher):
                     stopped = stopped or outcome
                 else:
                     self._finish(groups[n], outcome)
+        for path in files.values():  # normally removed by the worker once read
+            Path(path).unlink(missing_ok=True)
         if stopped is not None:  # after every worker has ended: finished groups kept their outputs
             self._finish([], stopped)
 
@@ -221,10 +231,15 @@ def _run_group(jobs: list) -> tuple:
         return "interrupted", 128 + signal.SIGINT, "interrupted"
 
 
-def _worker(jobs: list, n: int, queue: Any) -> None:
+def _worker(path: str, n: int, queue: Any) -> None:
     os.setpgrp()  # a terminal's Ctrl-C reaches the launcher only; it forwards the signal once
     # until training installs its own handlers, SIGTERM ends the worker like the launcher's
     signal.signal(signal.SIGTERM, lambda signum, _frame: sys.exit(128 + signum))
+    try:
+        with open(path, "rb") as f:
+            jobs = pickle.load(f)
+    finally:
+        os.unlink(path)
     queue.put((n, _run_group(jobs)))
 
 
