@@ -164,11 +164,16 @@ def test_accumulated_qtarget_of_hand_built_episodes(plain):
     done = torch.tensor([[False, False, True], [True, False, False]])
     success = torch.tensor([[False, False, False], [True, False, False]])
     tracker = EpisodeTracker(2, start_cell=(0, 0))
-    rows = tracker.update(reward, done, success, y, [[1, 0], [2, 0], [3, 0]], [2, 4, 6], 1.5, 0.25,
+    rows = tracker.update(reward, done, success, y, [[1, 0], [2, 0], [3, 0]], [2, 4, 6], 1.23456, 0.25,
                           loss_sum=6.0, loss_count=3)
-    assert [(r["episode"], r["frames"], r["steps"], r["return"], r["success"], r["qtarget"], r["loss"])
-            for r in rows] == [(1, 2, 1, -4.0, 1, -4.0, 2.0), (2, 6, 3, -6.0, 0, 3.0, 2.0)]
+    assert [{k: v for k, v in r.items() if k != "_trajectory"} for r in rows] == [
+        {"episode": 1, "frames": 2, "seconds": 1.235, "steps": 1, "return": -4.0, "success": 1, "epsilon": 0.25,
+         "loss": 2.0, "qtarget": -4.0},
+        {"episode": 2, "frames": 6, "seconds": 1.235, "steps": 3, "return": -6.0, "success": 0, "epsilon": 0.25,
+         "loss": 2.0, "qtarget": 3.0}]
     assert rows[1]["_trajectory"] == [(0, 0), (1, 0), (2, 0), (3, 0)] and "_trajectory" not in rows[0]
+    assert tracker.finished_trajectory == [(0, 0), (1, 0), (2, 0), (3, 0)]  # rover 0's, for the recorder
+    assert tracker.trajectory == [(0, 0)]  # and its next episode starts at the start cell
     # rover 1's new episode so far: two steps, return -3, Qtarget 3 + 1; rover 0 starts afresh
     state = tracker.state_dict()
     assert state["steps"].tolist() == [0, 2] and state["ret"].tolist() == [0.0, -3.0]
@@ -180,6 +185,24 @@ def test_accumulated_qtarget_of_hand_built_episodes(plain):
                           0.2, loss_sum=10.0, loss_count=5)
     assert [(r["episode"], r["steps"], r["return"], r["qtarget"], r["loss"]) for r in more] == [
         (3, 3, -4.0, 4.5, 2.0)]  # (10 - 6) / (5 - 3)
+    assert tracker.finished_trajectory is None  # rover 0 did not finish in this batch
+    # an episode with no learning step in it has no loss (NaN), not a division by zero
+    last = tracker.update(torch.tensor([[0.0], [-1.0]]), torch.tensor([[False], [True]]),
+                          torch.tensor([[False], [False]]), torch.tensor([[0.0], [0.0]]), [[4, 0]], [10], 2.5,
+                          0.2, loss_sum=10.0, loss_count=5)
+    assert len(last) == 1 and math.isnan(last[0]["loss"])
+
+
+def test_optimizer_choice_and_refusal():
+    from hopper_rl.agents import make_optimizer
+
+    qnet = QTable(4)
+    loss, _ = make_loss(_agent("dqn"), make_actor(qnet, SPEC), qnet)
+    opt = make_optimizer(_agent("dqn"), loss)
+    assert type(opt).__name__ == "RMSprop" and opt.param_groups[0]["lr"] == 0.0025
+    assert type(make_optimizer(_agent("fast"), loss)).__name__ == "SGD"
+    with pytest.raises(HopperError, match=r"^agent.optimizer must be one of \['adam', 'rmsprop', 'sgd'\], got 'lbfgs"):
+        make_optimizer(_agent("dqn", optimizer="lbfgs"), loss)
 
 
 def test_target_values_follow_the_loss_target_after_sync():
