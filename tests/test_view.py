@@ -187,3 +187,22 @@ def test_median_band_edge_cases():
     grid, med, q25, q75 = median_band([(np.array([1, 4, 6]), np.array([1.0, 4.0, 6.0])),
                                        (np.array([1, 3, 7]), np.array([10.0, 20.0, 30.0]))])
     assert grid.tolist() == [1, 3, 4, 6] and med.tolist() == [5.5, 10.5, 12.0, 13.0]
+
+
+def test_a_vectorised_sweep_as_one_recording(tmp_path):
+    # hydra/launcher=vectorized trains the seeds in one process but writes the same job directories
+    d = tmp_path / "vec"
+    r = run_module("hopper_rl.run", "-m", *TINY, "agent=dqn", "replay=uniform", "collector.total_frames=600",
+                   "seed=0,1", "record.mode=off", "progress=false", "hydra/launcher=vectorized",
+                   f"hydra.sweep.dir={d}", timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = tmp_path / "vec.rrd"
+    r = run_module("analysis.view", str(d), "--out", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "2 job(s) in 1 condition(s)" in r.stdout
+    counts = row_counts(out)
+    jobs = sorted(k for k in counts if k.startswith("/steps/") and "/job_" in k)
+    assert len(jobs) == 2 and [k.rsplit("_", 1)[1] for k in jobs] == ["0", "1"]
+    for i, entity in enumerate(jobs):
+        ep, _ = _read_csv(d / str(i) / "episodes.csv")
+        assert len(ep["steps"]) > 0 and [v for _, v in scalars(out, entity[1:])] == ep["steps"].tolist()
