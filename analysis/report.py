@@ -21,7 +21,7 @@ from analysis.load import Collection, Run, collect, config_differences, slug
 from analysis.table import group_rows, json_ready, markdown
 from hopper_rl.errors import HopperError, exit_on_error
 
-# Which of the paper's figures each plot corresponds to, by terrain name (see NOTES.md §6).
+# Which of the paper's figures each plot corresponds to, by terrain name (the paper's §4: Figs. 9-21).
 PAPER_FIGS = {
     "discrete": {"levels": "Fig. 9", "terrain3d": "Fig. 9 (3-D)", "paths": "Fig. 10", "steps": "Figs. 11-12",
                  "qtarget": "Fig. 13"},

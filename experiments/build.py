@@ -170,7 +170,7 @@ def comparison(name: str, faithful: list[dict[str, Any]], fast: list[dict[str, A
         text += (f"At {fps:.0f} frames/s on this shared CPU (the paper's i7 did ~475 frames/s by Table 3), the "
                  "paper's budget was out of reach; `collector.total_frames=200000` (the default) is the "
                  "run to make on a free machine. Whether it then converges is open: the prototype measured "
-                 "before this project (NOTES.md §8) found no stable route in 300 000 steps.")
+                 "before this project found no stable route in 300 000 steps.")
         out.append(text)
     for r in fast:
         ce = r["indicators"]["episode"]

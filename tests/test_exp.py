@@ -14,7 +14,7 @@ from hopper_rl.env import make_rewards
 from hopper_rl.oracle import solve
 from hopper_rl.terrain import make_terrain
 
-# name -> (terrain config, start, goal, perturbed percent); cells from NOTES.md §6 (paper centres - 0.5)
+# name -> (terrain config, start, goal, perturbed percent); cells from the paper's §4.1-4.2 (its cell centres minus 0.5)
 EXPERIMENTS = {
     "discrete": ("hopper_rl.terrain.discrete", [2, 27], [26, 3], 0),
     "discrete_paper": ("hopper_rl.terrain.discrete_paper", [2, 27], [26, 3], 0),  # Fig. 9's character (issue 11)

@@ -1,6 +1,6 @@
 """Render a ``.rrd`` in the real Rerun web viewer in headless Chromium and screenshot it.
 
-Why this shape (see /work/shared/notes/stack.md, checked on rerun-sdk 0.41 + Debian chromium):
+Why this shape (checked on rerun-sdk 0.41 + Debian chromium):
 
 - The web viewer's files (index.html, re_viewer.js, re_viewer_bg.wasm) are embedded in the rerun
   binary, not shipped as files; we copy them once from what ``rerun --serve-web --bind 127.0.0.1``
