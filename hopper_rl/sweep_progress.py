@@ -108,6 +108,11 @@ def sweep_frames(sweep_dir: Path, n_jobs: int, default_total: int) -> tuple[int,
     return done, total, finished
 
 
+def _is_training_sweep(config: DictConfig) -> bool:
+    """A sweep of ``hopper_rl.run`` (the config tree is shared with plan and evaluate)."""
+    return OmegaConf.select(config, "hydra.job.name", default="") == "run"
+
+
 class SweepProgress(Callback):
     def __init__(self) -> None:
         self._stop = threading.Event()
@@ -123,14 +128,16 @@ class SweepProgress(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         target = str(config.hydra.launcher.get("_target_", ""))
-        if not config.get("progress", True) or not any(target.endswith(n) for n in LAUNCHERS):
+        if not _is_training_sweep(config) or not config.get("progress", True) \
+                or not any(target.endswith(n) for n in LAUNCHERS):
             return
         n_jobs = sweep_job_count(config)
-        if not n_jobs:
+        default_frames = OmegaConf.select(config, "collector.total_frames", default=None)
+        if not n_jobs or default_frames is None:
             return
         os.environ[ENV] = "1"  # joblib's workers start after this and inherit it
         sweep_dir = Path(str(config.hydra.sweep.dir))
-        default_total = int(config.collector.total_frames)
+        default_total = int(default_frames)
         self._stop.clear()
         self._thread = threading.Thread(target=self._watch, args=(sweep_dir, n_jobs, default_total),
                                         name="sweep-progress", daemon=True)
@@ -165,6 +172,8 @@ class SweepSummary(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         from hopper_rl.train.report import format_sweep_summary
 
+        if not _is_training_sweep(config):
+            return
         sweep_dir = Path(str(config.hydra.sweep.dir))
         jobs = sorted((p for p in sweep_dir.iterdir() if p.is_dir() and p.name.isdigit()), key=lambda p: int(p.name)) \
             if sweep_dir.is_dir() else []
