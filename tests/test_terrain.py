@@ -94,6 +94,20 @@ def test_perturbation_excludes_start_and_goal(seed):
         perturb(base, 100 * 8 / 9, seed=seed)
 
 
+def test_perturbation_count_signs_default_seed_and_range():
+    base = Terrain(np.zeros((10, 10), dtype=int), (0, 0), (9, 9))
+    p = perturb(base, 60, seed=5)
+    assert len(p.perturbed) == 60  # round(60 % of 100 cells)
+    assert set(np.unique(p.levels - base.levels).tolist()) == {-1, 0, 1}  # both signs, drawn per cell
+    assert perturb(base, 60).perturbed == perturb(base, 60, seed=0).perturbed  # the default seed is 0
+    assert p.name == "terrain+60%" and (p.start, p.goal) == (base.start, base.goal)
+    with pytest.raises(HopperError, match=r"^cannot perturb 100 cells of a map with 98 free cells$"):
+        perturb(base, 100)  # 100 % is a valid percent; the start and goal are what make it impossible
+    for bad in (-0.5, 100.5):
+        with pytest.raises(HopperError, match=rf"^perturbation percent must be in \[0, 100\], got {bad}$"):
+            perturb(base, bad)
+
+
 def test_make_terrain_applies_perturbation():
     t = make_terrain({"_target_": "hopper_rl.terrain.surface_b", "perturb": {"percent": 2, "seed": 0}})
     assert len(t.perturbed) == 18
