@@ -131,6 +131,8 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=30, help="random start/target pairs per paper map")
     ap.add_argument("--episodes", type=int, default=50, help="closed-loop truth seeds per believed map")
     ap.add_argument("--radius", type=float, default=2.0)
+    ap.add_argument("--large", type=int, default=50, help="test maps larger than any training map (0: skip)")
+    ap.add_argument("--large-side", type=int, default=64)
     ap.add_argument("--warm-frames", type=int, default=65536, help="agent=fast frames per warm-start run (0: skip)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     args = ap.parse_args()
@@ -141,6 +143,14 @@ def main() -> None:
     rewards = Rewards()
     result: dict = {"checkpoint": args.checkpoint, "train": ckpt.get("summary"), "history": ckpt.get("history")}
     sets = test_maps(ckpt)
+    if args.large:  # larger than any training map (training sides are 16-40), same test split
+        from omegaconf import OmegaConf
+
+        from hopper_rl.pretrain import make_distribution
+
+        dist = make_distribution(OmegaConf.create(ckpt["config"]))
+        sets[f"square{args.large_side} (larger than training)"] = dist.split(
+            "test", args.large, goal_reachable, start=900_000, height=args.large_side, width=args.large_side)
     result["zero_shot"] = {k: summarize(score(planner, t, rewards) for t in maps) for k, maps in sets.items()}
     paper = paper_maps(args.pairs)
     result["paper_own_cells"] = {k: summarize([score(planner, maps[0], rewards)]) for k, maps in paper.items()}
@@ -148,6 +158,7 @@ def main() -> None:
     if args.alternative:
         alt, alt_ckpt = load_planner(args.alternative)
         result["alternative"] = {"checkpoint": args.alternative, "train": alt_ckpt.get("summary"),
+                                 "planner": alt_ckpt["config"]["planner"], "train_cfg": alt_ckpt["config"]["train"],
                                  "zero_shot": {k: summarize(score(alt, t, rewards) for t in maps)
                                                for k, maps in sets.items()}}
     policy = network_policy(planner, rewards, "blocked")
@@ -203,7 +214,10 @@ def main() -> None:
             "## Alternative architecture: fully convolutional Q map (no value iteration)",
             "",
             f"`{a['checkpoint']}`: {at.get('arch')}, {at.get('parameters')} parameters, {at.get('steps')} steps on "
-            f"{at.get('maps_seen')} maps in {at.get('train_seconds')} s, same test maps:",
+            f"{at.get('maps_seen')} maps in {at.get('train_seconds')} s (wall-clock cap), same test maps. Made by "
+            f"`python -m hopper_rl.pretrain planner.arch=conv planner.hidden={a['planner'].get('hidden')} "
+            f"train.steps={a['train_cfg'].get('steps')} train.lr={a['train_cfg'].get('lr')} "
+            f"train.max_seconds={a['train_cfg'].get('max_seconds')} train.eval_every=100` (not committed):",
             "",
             table(a["zero_shot"]),
             "",
