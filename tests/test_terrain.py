@@ -98,7 +98,15 @@ def test_perturbation_count_signs_default_seed_and_range():
     base = Terrain(np.zeros((10, 10), dtype=int), (0, 0), (9, 9))
     p = perturb(base, 60, seed=5)
     assert len(p.perturbed) == 60  # round(60 % of 100 cells)
-    assert set(np.unique(p.levels - base.levels).tolist()) == {-1, 0, 1}  # both signs, drawn per cell
+    diff = p.levels - base.levels
+    assert set(np.unique(diff).tolist()) == {-1, 0, 1}  # both signs, drawn per cell
+    # pinned draw (numpy's Generator stream): the experiments' perturbed maps are such draws
+    assert ((diff == 1).sum(), (diff == -1).sum()) == (31, 29)
+    assert diff[0].tolist() == [0, 1, 1, 1, 0, 1, -1, 1, 0, -1]
+    scale = np.full((10, 10), 2.0)
+    alt = np.arange(100.0).reshape(10, 10)
+    q = perturb(Terrain(base.levels, (0, 0), (9, 9), name="m", altitude=alt, cost_scale=scale), 60, seed=5)
+    assert q.altitude is alt and np.array_equal(q.cost_scale, scale) and q.name == "m+60%"
     assert perturb(base, 60).perturbed == perturb(base, 60, seed=0).perturbed  # the default seed is 0
     assert p.name == "terrain+60%" and (p.start, p.goal) == (base.start, base.goal)
     with pytest.raises(HopperError, match=r"^cannot perturb 100 cells of a map with 98 free cells$"):
