@@ -21,7 +21,7 @@ setup: $(VENV)/.installed
 # about 3 minutes here (README "Quick start" says why these numbers) -- then the end screen, and the
 # whole sweep written as one Rerun recording with the command that opens it.
 RUN_SEEDS  ?= 8
-RUN_FRAMES ?= 15000
+RUN_FRAMES ?= 25000
 RUN_STAMP  := $(shell date +%Y-%m-%d/%H-%M-%S)
 RUN_DIR    ?= multirun/$(RUN_STAMP)
 
