@@ -266,3 +266,14 @@ def test_the_launcher_plugin_is_found_outside_the_source_checkout(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "VectorizedLauncher" in r.stdout
+
+
+@pytest.mark.parametrize("override", ["checkpoint.every_frames=1000", "record.mode=spawn", "env.num_envs=2",
+                                      "agent=fast"])
+def test_settings_the_engine_does_not_run_are_refused_not_ignored(override):
+    from hopper_rl.errors import HopperError
+    from hopper_rl.train.vectorized import check_supported
+
+    check_supported(compose_cfg("record.mode=save"))  # the paper's agent, recorded, runs
+    with pytest.raises(HopperError, match="hydra/launcher=vectorized does not support"):
+        check_supported(compose_cfg(override))

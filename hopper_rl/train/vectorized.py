@@ -121,6 +121,8 @@ def check_supported(cfg: DictConfig) -> None:
         (str(cfg.replay.get("sampling", "independent")) != "independent",
          f"replay.sampling={cfg.replay.get('sampling')}"),
         (float(cfg.env.get("slip", 0.0) or 0.0) != 0.0, f"env.slip={cfg.env.get('slip')}"),
+        # no mid-run checkpoints: an interrupted group is trained again from frame 0 (see above)
+        (int(cfg.checkpoint.every_frames) != 0, f"checkpoint.every_frames={cfg.checkpoint.every_frames}"),
         # K live viewers (spawn) or K servers on one port (serve) are not what a sweep wants
         (str(cfg.record.mode).lower() not in ("off", "save"), f"record.mode={cfg.record.mode} (off or save)"),
     ]
