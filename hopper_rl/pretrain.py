@@ -151,11 +151,13 @@ def pretrain(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     def accept(t: Any) -> bool:
         return goal_reachable(t, rewards, off_map)
 
+    planner = make_planner(cfg.planner)  # bad settings fail here, before minutes of test-map building
+    if not cfg.test_sets:
+        raise HopperError("test_sets: at least one held-out test set is needed (the test curve uses the first)")
     t0 = time.perf_counter()
     sets = test_sets(dist, cfg, accept)
     curve_maps = sets[next(iter(sets))][: int(tcfg.eval_maps)]
     excluded = paper_fingerprints() | {fingerprint(t.levels) for maps in sets.values() for t in maps}
-    planner = make_planner(cfg.planner)
     planner.set_rewards(rewards, off_map)
     opt = torch.optim.Adam(planner.parameters(), lr=float(tcfg.lr))
     memory = TensorDictReplayBuffer(storage=LazyTensorStorage(int(tcfg.memory)), batch_size=int(tcfg.batch_size))

@@ -301,3 +301,15 @@ def test_closed_loop_entry_refuses_bad_settings():
                               ("checkpoint=/nonexistent.pt", "not found")):
         with pytest.raises(HopperError, match=message):
             main_impl(compose_cfg(override, config_name="closed_loop"))
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("planner.arch=transformer", "planner.arch"), ("train.steps=0", "train:"),
+    ("terrains.min_side=50", "min_side"), ("terrains.families=[moon]", "families"),
+])
+def test_pretrain_refuses_bad_settings_before_any_work(tmp_path, override, message):
+    from hopper_rl.pretrain import pretrain
+
+    with pytest.raises(HopperError, match=message):
+        pretrain(compose_cfg(override, config_name="pretrain"), tmp_path)
+    assert not list(tmp_path.iterdir())  # nothing written
