@@ -16,14 +16,9 @@ import statistics
 from typing import Any
 
 from analysis.load import Collection, Run
+from hopper_rl.train.report import PAPER_TABLE3
 
-# Jiang et al. 2020, Table 3 (terrain B perturbed; one run each; Intel i7 2.2 GHz).
-PAPER_TABLE3: dict[int, dict[str, float]] = {
-    1: {"frames": 123982, "seconds": 261, "episode": 4296},
-    2: {"frames": 109978, "seconds": 236, "episode": 4720},
-    3: {"frames": 116895, "seconds": 240, "episode": 6238},
-    4: {"frames": 180504, "seconds": 450, "episode": 7665},
-}
+# Jiang et al. 2020, Table 3 (terrain B perturbed; one run each): one copy, in the package.
 
 INDICATORS = [("frames", "1: frames to first success"), ("seconds", "2: seconds to first success"),
               ("episode", "3: converged episode")]

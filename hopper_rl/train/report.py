@@ -31,7 +31,7 @@ def format_summary(s: dict, run_dir: Path) -> str:
 
 
 # Jiang et al. 2020, Table 3: terrain B with k % of its cells perturbed (one run each, an i7 at
-# 2.2 GHz). The same numbers as analysis/table.py's PAPER_TABLE3, which the package cannot import.
+# 2.2 GHz). analysis/ imports it from here.
 PAPER_TABLE3 = {1: {"frames": 123982, "seconds": 261, "episode": 4296},
                 2: {"frames": 109978, "seconds": 236, "episode": 4720},
                 3: {"frames": 116895, "seconds": 240, "episode": 6238},
