@@ -530,11 +530,14 @@ def test_paper_dueling_form_is_v_plus_a():
     torch.testing.assert_close(mean(x), v + a - a.mean(-1, keepdim=True))
 
 
-@pytest.mark.parametrize("levels,k,expected", [(1, 2, 1), (4, 2, 2), (5, 2, 3), (7, 7, 1), (8, 7, 2)])
+@pytest.mark.parametrize("levels,k,expected", [(1, 2, 1), (4, 2, 2), (5, 2, 3), (7, 7, 1), (8, 7, 2), (3, 1, 3)])
 def test_layers_grow_with_height_levels(levels, k, expected):
     from hopper_rl.agents.networks import count_height_levels, hidden_sizes
 
     assert hidden_sizes(_agent("dqn", layers_per_levels=k), levels) == [15] * expected
+    # the width is agent.hidden[0], whatever follows it (one entry, or a width of 1, is enough)
+    assert hidden_sizes(_agent("dqn", layers_per_levels=k, hidden=[7]), levels) == [7] * expected
+    assert hidden_sizes(_agent("dqn", layers_per_levels=k, hidden=[1, 9]), levels) == [1] * expected
     assert count_height_levels(np.array([[-2, 0], [1, 4]])) == 7
     assert hidden_sizes(_agent("dqn"), levels) == [15, 15]  # null: agent.hidden as given
 
