@@ -1,0 +1,112 @@
+"""The paper's protocol, read two ways: the ε-greedy behaviour its figures show, and the greedy path.
+
+Reads a sweep of ``python -m hopper_rl.run`` jobs (any launcher) and writes one Markdown table per
+experiment: first success (Table 3's indicators 1-2, beside the paper's), the greedy path at the end
+(reached / min-energy optimal / how it fails: a loop, a hazard, the step cap), both gaps to the
+oracle (min energy, and the γ-discounted return the agent actually optimises), the converged episode
+(indicator 3, greedy reading), and the behaviour reading: success rate and median steps of the last
+100 training episodes (ε = 0.1) against the min-energy path's steps.
+
+    python experiments/protocol/readings.py SWEEP_DIR --out experiments/protocol/readings.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from hopper_rl.train.report import PAPER_TABLE3  # noqa: E402
+
+LAST = 100  # training episodes in the behaviour reading
+
+
+def greedy_failure(summary: dict) -> str:
+    """How the final greedy path ends: reached, loop (revisits a cell), or stops short (hazard or cap)."""
+    g = summary["greedy"]
+    if g["reached"]:
+        return "reached"
+    path = [tuple(c) for c in g["path"]]
+    return "loop" if path[-1] in path[:-1] else "hazard or cap"
+
+
+def behaviour(run_dir: Path) -> tuple[float | None, float | None]:
+    with (run_dir / "episodes.csv").open() as f:
+        rows = list(csv.DictReader(f))[-LAST:]
+    if not rows:
+        return None, None
+    return (sum(int(r["success"]) for r in rows) / len(rows), statistics.median(int(r["steps"]) for r in rows))
+
+
+def experiment_of(run_dir: Path) -> str:
+    overrides = (run_dir / ".hydra" / "overrides.yaml").read_text()
+    for line in overrides.splitlines():
+        if "+exp=" in line:
+            return line.split("+exp=")[1].strip().strip("'\"")
+    return "default"
+
+
+def fmt(values: list[float], digits: int = 0) -> str:
+    if not values:
+        return "—"
+    mean = statistics.fmean(values)
+    sd = statistics.stdev(values) if len(values) > 1 else 0.0
+    return f"{mean:,.{digits}f} ± {sd:,.{digits}f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("sweep", type=Path)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    runs = defaultdict(list)
+    for summary_path in sorted(args.sweep.glob("*/summary.json")):
+        run_dir = summary_path.parent
+        runs[experiment_of(run_dir)].append((run_dir, json.loads(summary_path.read_text())))
+    lines = [f"# The paper's protocol, two readings ({sum(map(len, runs.values()))} runs)", "",
+             f"`python experiments/protocol/readings.py {args.sweep} --out {args.out}`. Mean ± sd over seeds; "
+             "'k/n' counts seeds. Energy gap: the final greedy path's energy above the min-energy optimum "
+             "(reached paths only). Discounted gap: the oracle's optimal γ-discounted return minus the greedy "
+             f"path's. Behaviour: the last {LAST} training episodes (ε-greedy).", "",
+             "| experiment | frames | first success (k/n) | frames to first success | paper | greedy reaches goal | "
+             "min-energy optimal | greedy fails by | energy gap | discounted gap | converged episode (greedy) | "
+             "episodes | behaviour: success, last 100 | behaviour: median steps (optimum) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name in sorted(runs):
+        rs = runs[name]
+        s = [x[1] for x in rs]
+        n = len(s)
+        first = [x["first_success"]["frames"] for x in s if x["first_success"]]
+        pct = int(name[7]) if name.startswith("perturb") else None
+        paper = PAPER_TABLE3[pct]["frames"] if pct in PAPER_TABLE3 else None
+        reached = [x for x in s if x["greedy"]["reached"]]
+        fails = defaultdict(int)
+        for x in s:
+            if not x["greedy"]["reached"]:
+                fails[greedy_failure(x)] += 1
+        gaps = [x["greedy"]["energy"] - x["oracle"]["min_energy"] for x in reached]
+        dgaps = [x["oracle"]["discounted_optimum"] - x["greedy"]["discounted_return"] for x in s]
+        conv = [x["converged_episode"] for x in s if x["converged_episode"] is not None]
+        beh = [behaviour(d) for d, _ in rs]
+        succ = [b[0] for b in beh if b[0] is not None]
+        steps = [b[1] for b in beh if b[1] is not None]
+        lines.append(
+            f"| {name} | {s[0]['frames']:,} | {len(first)}/{n} | {fmt(first)} | {paper or '—'} | {len(reached)}/{n} | "
+            f"{sum(x['optimal'] for x in s)}/{n} | {', '.join(f'{k} {v}' for k, v in sorted(fails.items())) or '—'} | "
+            f"{fmt(gaps, 2)} | {fmt(dgaps, 3)} | {len(conv)}/{n}: {fmt(conv)} | {fmt([x['episodes'] for x in s])} | "
+            f"{fmt(succ, 2)} | {fmt(steps)} ({s[0]['oracle']['min_energy_steps']}) |")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
