@@ -105,8 +105,9 @@ def test_perturbation_count_signs_default_seed_and_range():
     assert diff[0].tolist() == [0, 1, 1, 1, 0, 1, -1, 1, 0, -1]
     scale = np.full((10, 10), 2.0)
     alt = np.arange(100.0).reshape(10, 10)
-    q = perturb(Terrain(base.levels, (0, 0), (9, 9), name="m", altitude=alt, cost_scale=scale), 60, seed=5)
-    assert q.altitude is alt and np.array_equal(q.cost_scale, scale) and q.name == "m+60%"
+    site = object()  # where a map lies on a real body (terrain=body)
+    q = perturb(Terrain(base.levels, (0, 0), (9, 9), name="m", altitude=alt, cost_scale=scale, site=site), 60, seed=5)
+    assert q.altitude is alt and np.array_equal(q.cost_scale, scale) and q.name == "m+60%" and q.site is site
     assert perturb(base, 60).perturbed == perturb(base, 60, seed=0).perturbed  # the default seed is 0
     assert p.name == "terrain+60%" and (p.start, p.goal) == (base.start, base.goal)
     with pytest.raises(HopperError, match=r"^cannot perturb 100 cells of a map with 98 free cells$"):
