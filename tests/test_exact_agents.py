@@ -356,6 +356,22 @@ def test_fast_learning_reward_on_a_non_square_map():
     assert (out["next", "reward"] == 7.0).all()  # the environment's reward is left for the metrics
 
 
+def test_fast_learning_reward_follows_the_env_off_map_cost_scale_and_batch_shape():
+    agent = compose_cfg("agent=fast").agent
+    scale = np.array([[1.0, 3.0, 1.0], [1.0, 1.0, 1.0]])
+    env = HopperEnv(Terrain(LEVELS, (0, 0), (2, 1), cost_scale=scale), rewards=Rewards(), off_map="hazard")
+    postproc, _ = learning_reward_postproc(env, agent)
+    # a (rovers, steps) batch as the collector gives it. The cell factor scales the whole learning
+    # move reward (step cost included): from (0, 0) up (off the map: a hazard here), right (a walk
+    # into a cell of factor 3: (20 * 0 - 0.02) * (1 + 3) / 2), down (a roll, factor 1); from (1, 0)
+    # right (a hop: (20 * -0.1 - 0.02) * (3 + 1) / 2)
+    batch = TensorDict({"cell": torch.tensor([[[0, 0], [0, 0], [0, 0]], [[1, 0], [1, 0], [1, 0]]]),
+                        "action": torch.tensor([[UP, RIGHT, DOWN], [RIGHT, RIGHT, RIGHT]])}, batch_size=[2, 3])
+    out = postproc(batch)["next", "learning_reward"]
+    assert out.shape == (2, 3, 1)
+    torch.testing.assert_close(out.squeeze(-1), torch.tensor([[-1000.0, -0.04, -1.02], [-4.04, -4.04, -4.04]]))
+
+
 def test_paper_agents_learn_from_the_environment_reward():
     assert learning_reward_postproc(_small_env(), compose_cfg("agent=double_dueling").agent) == (None, "reward")
 
