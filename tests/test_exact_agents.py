@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 
 import numpy as np
 import pytest
@@ -567,7 +568,9 @@ def test_layers_grow_with_height_levels(levels, k, expected):
     ({"table": True}, 8, r"^agent.table needs env.observation=index$"),
     ({"layers_per_levels": 0}, 8, r"^agent.layers_per_levels must be a positive integer or null, got 0$"),
     ({"layers_per_levels": True}, 8, r"^agent.layers_per_levels must be a positive integer or null, got True$"),
-    ({"layers_per_levels": 2}, 8, r"^agent.layers_per_levels needs the map's number of height levels"),
+    ({"layers_per_levels": 2}, 8, "^" + re.escape("agent.layers_per_levels needs the map's number of height levels "
+                                                  "(make_qnet(..., height_levels=count_height_levels(terrain.levels)))")
+     + "$"),
     ({"layers_per_levels": 2, "hidden": []}, 8, r"^agent.layers_per_levels needs agent.hidden\[0\] as the layer"),
 ])
 def test_network_refusals(changes, obs_dim, message):
