@@ -14,10 +14,11 @@ in ``--equivalent FILE`` (one name per line, ``# reason`` after it), decided by 
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import subprocess
 import sys
-from collections import Counter, defaultdict
+from collections import Counter
 from pathlib import Path
 
 # (label, mutant-name pattern): the scope, in report order
@@ -50,11 +51,16 @@ def main() -> int:
     ap.add_argument("--mutmut", default=str(Path(sys.executable).with_name("mutmut")))
     ap.add_argument("--equivalent", type=Path, help="names of mutants judged equivalent (one per line)")
     ap.add_argument("--survivors", type=Path, help="write the diffs of surviving mutants here")
+    ap.add_argument("--recheck", type=Path, action="append", default=[],
+                    help="JSON {mutant: 'killed'|'survived'} from re-running survivors against newer tests")
     args = ap.parse_args()
     status = results(args.mutmut)
     equivalent: set[str] = set()
     if args.equivalent and args.equivalent.exists():
         equivalent = {line.split("#")[0].strip() for line in args.equivalent.read_text().splitlines()} - {""}
+    rechecked: dict[str, str] = {}
+    for f in args.recheck:
+        rechecked.update(json.loads(f.read_text()))
     rows, total = [], Counter()
     survivors: list[str] = []
     for label, pattern in SCOPE:
@@ -62,6 +68,8 @@ def main() -> int:
         c: Counter = Counter()
         for n in names:
             s = status[n]
+            if s in ("survived", "no tests") and rechecked.get(n) == "killed":
+                s = "killed (re-check)"
             if s == "survived" and n in equivalent:
                 s = "equivalent"
             c[s] += 1
@@ -70,17 +78,16 @@ def main() -> int:
         ran = sum(v for k, v in c.items() if k != "not checked")
         rows.append((label, len(names), ran, c))
         total.update(c)
-    print("| module | mutants | run | killed | survived | equivalent | no tests | timeout | score |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    by = defaultdict(int)
+    print("| module | mutants | run | killed | killed (re-check) | survived | equivalent | no tests | timeout "
+          "| score |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for label, n, ran, c in [*rows, ("**all**", sum(r[1] for r in rows), sum(r[2] for r in rows), total)]:
-        killed = c["killed"] + c["timeout"]
+        killed = c["killed"] + c["killed (re-check)"] + c["timeout"]
         denom = ran - c["equivalent"]
         score = f"{100 * killed / denom:.1f} %" if denom else "-"
-        print(f"| {label} | {n} | {ran} | {c['killed']} | {c['survived']} | {c['equivalent']} | {c['no tests']} "
-              f"| {c['timeout']} | {score} |")
-        by[label] = n
-    print("\nscore = (killed + timeout) / (run - equivalent); 'no tests' counts as not killed.")
+        print(f"| {label} | {n} | {ran} | {c['killed']} | {c['killed (re-check)']} | {c['survived']} "
+              f"| {c['equivalent']} | {c['no tests']} | {c['timeout']} | {score} |")
+    print("\nscore = (killed + killed on re-check + timeout) / (run - equivalent); 'no tests' counts as not killed.")
     if args.survivors:
         with args.survivors.open("w") as f:
             for n in survivors:
