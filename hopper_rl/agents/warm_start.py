@@ -20,6 +20,7 @@ from typing import Any
 
 import torch
 
+from hopper_rl.agents.learning import learning_rewards as agent_learning_rewards
 from hopper_rl.agents.networks import QTable
 from hopper_rl.agents.planner import is_planner_file, load_planner
 from hopper_rl.env import make_rewards
@@ -34,12 +35,7 @@ PRETRAINED = Path(__file__).resolve().parents[2] / "checkpoints" / "pretrained.p
 def learning_rewards(agent: Any, env: Any) -> Rewards:
     """The rewards the agent's targets are built from (``agent.learning_reward`` or ``env.reward``)."""
     r = make_rewards(env.reward)
-    spec = agent.get("learning_reward")
-    if not spec:
-        return r
-    scale, cost = float(spec.move_scale), float(spec.step_cost)
-    return Rewards(walk=scale * r.walk - cost, roll=scale * r.roll - cost, hop=scale * r.hop - cost,
-                   goal=float(spec.goal), hazard=float(spec.hazard))
+    return agent_learning_rewards(r, agent) or r
 
 
 @torch.no_grad()
