@@ -110,6 +110,8 @@ def check_supported(cfg: DictConfig) -> None:
         (bool(a.get("learning_reward")), "agent.learning_reward"),
         (bool(a.get("dedup_weights", False)), "agent.dedup_weights"),
         (int(cfg.eval.stop_when_stable) != 0, "eval.stop_when_stable"),
+        (str(cfg.eval.get("stop_rule", "stable")) != "stable", f"eval.stop_rule={cfg.eval.get('stop_rule')}"),
+        (cfg.eval.get("max_steps") is not None, f"eval.max_steps={cfg.eval.get('max_steps')}"),
         (int(cfg.env.num_envs) != 1, f"env.num_envs={cfg.env.num_envs} (one rover per agent)"),
         (int(cfg.collector.steps_per_batch) != 1, "collector.steps_per_batch != 1"),
         (str(a.loss) != "l2", f"agent.loss={a.loss} (l2 only)"),
@@ -525,7 +527,7 @@ class _GroupRun:
                 "optimal": bool(greedy.reached and greedy.energy is not None
                                 and math.isclose(greedy.energy, plan.min_energy.energy, abs_tol=1e-9)),
                 "steps_ratio": round(greedy.steps / plan.min_energy.steps, 4) if greedy.reached else None,
-                "oracle": oracle, "resumes": 0,
+                "oracle": oracle, "resumes": 0, "stop_rule": "stable", "fixed_point": None,  # the loop's keys
                 # the group: wall_seconds and frames_per_second above are the group's, per agent
                 "vectorized": {"agents": self.k, "aggregate_frames_per_second": round(self.k * self.frames / wall, 1)},
             })
