@@ -199,14 +199,13 @@ def _spawn_native_viewer(port: int) -> None:
     """Start (or reuse) a native viewer on ``port``, detached so it outlives the run.
 
     ``rec.spawn()`` looks for ``rerun`` on PATH, which holds the venv's bin only when the venv is
-    activated (not for ``.venv/bin/python -m ...``); the SDK's own helper takes the binary's path.
+    activated (not for ``.venv/bin/python -m ...``), so the package's own binary is started here
+    (the SDK's helper that takes a path is private). A viewer already listening is reused.
     """
-    try:
-        from rerun._spawn import _spawn_viewer
-    except ImportError:  # a future SDK moved it: fall back to the PATH lookup
-        rr.spawn(port=port, connect=False)
+    if wait_for_port(port, 0.3):
         return
-    _spawn_viewer(port=port, executable_path=str(rerun_binary()), detach_process=True)
+    subprocess.Popen([str(rerun_binary()), "--port", str(port)], stdin=subprocess.DEVNULL,
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
 
 
 class RerunRecorder(Recorder):
