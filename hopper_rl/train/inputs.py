@@ -25,7 +25,7 @@ from hopper_rl.terrain import Terrain, make_terrain
 # (tests/test_run.py checks that they agree).
 START_MODES = ("fixed", "random")  # hopper_env.START_MODES
 REPLAY_KINDS = ("uniform", "prioritized")  # agents.replay.make_replay
-STOP_RULES = ("stable", "fixed_point")  # hopper_rl.train.stopping.STOP_RULES, which would import torch
+STOP_RULES = ("stable", "fixed_point")  # eval.stop_rule, read by hopper_rl.train.loop.should_stop
 OPTIMIZER_NAMES = ("adam", "rmsprop", "sgd")  # agents.loss.OPTIMIZERS
 ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
 LOSS_REDUCTIONS = ("mean", "sum")

@@ -49,8 +49,6 @@ from tensordict import TensorDictBase
 from hopper_rl.env.rules import ACTION_DELTAS
 from hopper_rl.errors import HopperError
 
-STOP_RULES = ("stable", "fixed_point")
-
 
 @dataclass(frozen=True)
 class FixedPointCheck:
