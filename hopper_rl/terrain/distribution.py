@@ -127,27 +127,26 @@ def _canyons(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
     return levels
 
 
+def _gapped_wall(rng: np.random.Generator, n: int) -> np.ndarray:
+    """A wall along a line of ``n`` cells: at least half its length, with 1-3 gaps of 1-2 cells."""
+    wall = np.zeros(n, bool)
+    a, b = sorted(int(v) for v in rng.integers(0, n + 1, size=2))
+    wall[a : max(b, a + n // 2)] = True
+    for _ in range(int(rng.integers(1, 4))):
+        g = int(rng.integers(0, n))
+        wall[g : g + int(rng.integers(1, 3))] = False
+    return wall
+
+
 def _walls(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
     levels = _hills(rng, h, w) // 3
     for _ in range(int(rng.integers(1, 5))):
         if rng.integers(0, 2):  # a vertical wall (constant x)
             x = int(rng.integers(1, w - 1))
-            wall = np.zeros(h, bool)
-            y0, y1 = sorted(int(v) for v in rng.integers(0, h + 1, size=2))
-            wall[y0 : max(y1, y0 + h // 2)] = True
-            for _ in range(int(rng.integers(1, 4))):
-                g = int(rng.integers(0, h))
-                wall[g : g + int(rng.integers(1, 3))] = False
-            levels[wall, x] += 3
+            levels[_gapped_wall(rng, h), x] += 3
         else:
             y = int(rng.integers(1, h - 1))
-            wall = np.zeros(w, bool)
-            x0, x1 = sorted(int(v) for v in rng.integers(0, w + 1, size=2))
-            wall[x0 : max(x1, x0 + w // 2)] = True
-            for _ in range(int(rng.integers(1, 4))):
-                g = int(rng.integers(0, w))
-                wall[g : g + int(rng.integers(1, 3))] = False
-            levels[y, wall] += 3
+            levels[y, _gapped_wall(rng, w)] += 3
     return levels
 
 
