@@ -14,7 +14,11 @@ torch thread, ``--frames`` frames per measurement, ``--repeats`` rounds; each ro
 - ``TorchRL DQNTrainer``: ``torchrl.trainers.algorithms.DQNTrainer`` driving the same collector,
   loss, replay memory, optimiser, target updater and ε module (the loop the issue asked us to
   evaluate), PER.
-- recording on/off: train() with ``record.mode=save`` against ``off`` (paper agent, PER).
+- ``fused engine, PER`` / ``uniform``: the same agent in ``hopper_rl.train.vectorized`` with one agent
+  (``hydra/launcher=vectorized`` with one job): batched tensors, the environment's raw tables, a
+  hand-written backward pass (``BatchedQNet.backward``), no Collector / TensorDict replay / DQNLoss.
+- recording on/off: train() with ``record.mode=save`` against ``off`` (paper agent, PER), and the
+  same for the fused engine.
 
     python benchmarks/pipeline_overhead.py [--frames 3000] [--repeats 3] [--out benchmarks/results/pipeline_overhead.md]
 """
@@ -108,6 +112,16 @@ def pipeline(frames: int, *overrides: str) -> float:
         return train(cfg, Path(tmp))["frames_per_second"]
 
 
+def fused(frames: int, *overrides: str) -> float:
+    """frames/s of the vectorised engine's loop with one agent (what ``aggregate_frames_per_second`` times)."""
+    from hopper_rl.train.vectorized import Job, train_group
+
+    cfg = compose_cfg(*PAPER, f"collector.total_frames={frames}", *overrides)
+    with tempfile.TemporaryDirectory() as tmp:
+        (summary,) = train_group([Job(cfg, Path(tmp) / "run", "run", prepare(cfg))])
+    return summary["vectorized"]["aggregate_frames_per_second"]
+
+
 def sb3(frames: int) -> float:
     from benchmarks.peers.gym_env import HopperGymEnv
     from benchmarks.peers.sb3_dqn import make_dqn
@@ -165,6 +179,9 @@ def main() -> None:
         "SB3 DQN": lambda: sb3(n),
         "TorchRL DQNTrainer, PER": lambda: dqn_trainer(n),
         "paper agent, PER, recording on": lambda: pipeline(n, "replay=prioritized", "record.mode=save"),
+        "fused engine, PER": lambda: fused(n, "replay=prioritized", "record.mode=off"),
+        "fused engine, uniform": lambda: fused(n, "replay=uniform", "record.mode=off"),
+        "fused engine, PER, recording on": lambda: fused(n, "replay=prioritized", "record.mode=save"),
     })
     load_after = os.getloadavg()
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
@@ -177,14 +194,19 @@ def main() -> None:
             f"within this run compare.\n")
     sb3_fps, bare = fps["SB3 DQN"], fps["bare loop, uniform"]
     rows = ["| configuration | frames/s | vs SB3 DQN | time per frame / bare loop |", "|---|---:|---:|---:|"]
-    names = ("paper agent, PER", "paper agent, uniform", "bare loop, uniform", "SB3 DQN", "TorchRL DQNTrainer, PER")
+    names = ("paper agent, PER", "paper agent, uniform", "bare loop, uniform", "SB3 DQN", "TorchRL DQNTrainer, PER",
+             "fused engine, PER", "fused engine, uniform")
     for name in names:
         rows.append(f"| {name} | {fps[name]:,.0f} | {fps[name] / sb3_fps:.2f}x | {bare / fps[name]:.2f}x |")
     table = "\n".join(rows)
     print(table)
-    off, on = fps["paper agent, PER"], fps["paper agent, PER, recording on"]
-    rec = (f"| record.mode | frames/s |\n|---|---:|\n| off | {off:,.0f} |\n| save | {on:,.0f} |\n\n"
-           f"Recording costs {100 * (off / on - 1):+.1f} % time per frame (median of {args.repeats} rounds).")
+    rec_rows = ["| engine | record.mode=off frames/s | record.mode=save frames/s | time per frame, save vs off |",
+                "|---|---:|---:|---:|"]
+    for engine, off_key, on_key in (("TorchRL pipeline", "paper agent, PER", "paper agent, PER, recording on"),
+                                    ("fused engine", "fused engine, PER", "fused engine, PER, recording on")):
+        off, on = fps[off_key], fps[on_key]
+        rec_rows.append(f"| {engine} | {off:,.0f} | {on:,.0f} | {100 * (off / on - 1):+.1f} % |")
+    rec = "\n".join(rec_rows) + f"\n\n(median of {args.repeats} rounds; the paper agent with PER)"
     print(rec)
     if args.out:
         args.out.write_text(f"# The paper's agent: TorchRL pipeline, SB3 DQN, bare loop\n\n{head}\n{table}\n")

@@ -18,6 +18,7 @@ from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet
 from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet
+from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.env import make_env
 from hopper_rl.train.inputs import prepare
 from hopper_rl.train.vectorized import Job, Learners, Rovers, train_group
@@ -115,12 +116,28 @@ def _jobs(tmp_path: Path, seeds: list[int], *overrides: str, starts: list[str] |
     return jobs
 
 
-@pytest.mark.parametrize("replay", ["prioritized", "uniform"])
-def test_one_batched_update_is_torchrls_dqnloss_and_rmsprop_per_agent(tmp_path, replay):
+# The batched engine's backward pass is hand-written (BatchedQNet.backward): every network shape,
+# combination, activation, loss reduction and optimiser it accepts is checked here against autograd
+# through TorchRL's DQNLoss on each agent's own network.
+UPDATE_VARIANTS = [
+    ("replay=prioritized",),
+    ("replay=uniform",),
+    ("agent=dqn", "replay=uniform"),
+    ("agent=double", "replay=prioritized"),
+    ("agent=dueling", "replay=uniform", "agent.loss_reduction=sum"),
+    ("agent.dueling_form=paper", "replay=prioritized"),
+    ("agent.activation=tanh", "agent.hidden=[7,5,6]", "replay=prioritized", "agent.loss_reduction=sum"),
+    ("agent=dqn", "agent.activation=elu", "agent.optimizer=adam", "replay=prioritized"),
+    ("agent.layers_per_levels=1", "replay=uniform"),
+]
+
+
+@pytest.mark.parametrize("overrides", UPDATE_VARIANTS, ids=lambda o: ",".join(o))
+def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_path, overrides):
     # Fill three agents' memories with random transitions, take one learning step of the batched
-    # engine, and redo it per agent with TorchRL's DQNLoss (Double DQN, dueling net, TD0) and
-    # torch's RMSprop on that agent's own network: same loss, same new weights, same priorities.
-    jobs = _jobs(tmp_path, [0, 1, 2], f"replay={replay}")
+    # engine, and redo it per agent with TorchRL's DQNLoss (TD0, autograd) and the torch optimiser
+    # on that agent's own network: same loss, same new weights, same priorities.
+    jobs = _jobs(tmp_path, [0, 1, 2], *overrides)
     rovers = Rovers(jobs)
     ln = Learners(jobs, rovers.obs.shape[1])
     gen = torch.Generator().manual_seed(3)
@@ -137,16 +154,18 @@ def test_one_batched_update_is_torchrls_dqnloss_and_rmsprop_per_agent(tmp_path, 
     before = [ln.net.state_dict_of(k) for k in range(3)]
     ln.learn(uniform, None)
     a = jobs[0].cfg.agent
+    levels = count_height_levels(jobs[0].inputs.terrain.levels)
     for k in range(3):
-        qnet = make_qnet(a, 8)
+        qnet = make_qnet(a, 8, height_levels=levels)
         qnet.load_state_dict(before[k])
         actor = make_actor(qnet, make_env(jobs[k].cfg.env, jobs[k].inputs.terrain).action_spec_unbatched)
         loss_fn, _ = make_loss(a, actor)
         optim = make_optimizer(a, loss_fn)
+        ended = batch["terminated"][k][:, None] > 0.5  # stored as 0/1 floats
         td = TensorDict({
             "observation": batch["obs"][k], "action": batch["action"][k],
             "next": {"observation": batch["next_obs"][k], "reward": batch["reward"][k][:, None],
-                     "terminated": batch["terminated"][k][:, None], "done": batch["terminated"][k][:, None]},
+                     "terminated": ended, "done": ended},
         }, [ln.batch_size])
         if weight is not None:
             td.set("priority_weight", weight[k])

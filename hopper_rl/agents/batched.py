@@ -5,15 +5,18 @@ Why hand-batched, not TorchRL's ensembles: a K-agent update must cost about what
 costs. Measured on this machine (one core, the paper's 15-15 ReLU net): stacked weights
 ``[K, in, out]`` with ``torch.baddbmm``, plain autograd and one optimiser over the stacked weights
 cost 646 us (K = 1), 675 us (K = 16), 1 254 us (K = 64) per update, while ``torch.func.vmap(grad)``
-costs 2.1-2.5 ms for any K. TorchRL's ``ReplayBufferEnsemble`` / ``SamplerEnsemble`` hold one
+costs 2.1-2.5 ms for any K. The backward pass is now written by hand (:meth:`BatchedQNet.backward`),
+which removes autograd's graph bookkeeping from every update; ``torch.compile`` of the update was
+tried and is not used (torch 2.14's AOT autograd refuses the in-place update of weights that are
+views of one flat parameter). TorchRL's ``ReplayBufferEnsemble`` / ``SamplerEnsemble`` hold one
 buffer (and, prioritized, one C++ sum tree) per agent and sample them in a Python loop, i.e. K
 sampler calls per learning step; ``benchmarks/vectorized.py`` measures that against
 :class:`BatchedPrioritizedSampler`.
 
 Independence: agent k's numbers only ever meet agent k's numbers. Every op here is either
 elementwise or batched over the leading agent dimension (``baddbmm``, ``gather``, ``cumsum`` and
-``searchsorted`` per row), the loss handed to ``backward`` is the *sum* of the agents' losses (so
-each agent's gradient is exactly its own loss's gradient), and RMSProp / Adam / SGD are elementwise,
+``searchsorted`` per row), the gradient is that of the *sum* of the agents' losses (so each
+agent's gradient is exactly its own loss's gradient), and RMSProp / Adam / SGD are elementwise,
 so one optimiser over the stacked weights is K optimisers. ``tests/test_vectorized.py`` checks it.
 """
 
@@ -27,10 +30,18 @@ from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.modules import MLP
 from torchrl.modules.models import DuelingMlpDQNet
 
-from hopper_rl.agents.networks import ACTIVATIONS
+from hopper_rl.agents.networks import ACTIVATIONS, PaperDuelingMlpDQNet
 from hopper_rl.errors import HopperError
 
 __all__ = ["BatchedPrioritizedSampler", "BatchedQNet", "BatchedReplay"]
+
+
+# The backward pass through each activation, from its output h = act(z): d <- d * act'(z), in place.
+_DERIVATIVES = {
+    "relu": lambda d, h: d.masked_fill_(h <= 0, 0.0),
+    "tanh": lambda d, h: d.mul_(1 - h * h),
+    "elu": lambda d, h: d.mul_(torch.where(h > 0, 1.0, h + 1.0)),  # ELU(alpha=1): z <= 0 gives h = e^z - 1
+}
 
 
 def _linears(net: nn.Module) -> list[tuple[str, nn.Linear]]:
@@ -38,14 +49,22 @@ def _linears(net: nn.Module) -> list[tuple[str, nn.Linear]]:
 
 
 class BatchedQNet(nn.Module):
-    """K copies of :func:`hopper_rl.agents.make_qnet`'s network (TorchRL ``MLP`` or
-    ``DuelingMlpDQNet``), each with its own weights, evaluated together: ``x [K, B, in] -> [K, B, 4]``.
+    """K copies of :func:`hopper_rl.agents.make_qnet`'s network (TorchRL ``MLP``, ``DuelingMlpDQNet``
+    or :class:`~hopper_rl.agents.networks.PaperDuelingMlpDQNet`), each with its own weights,
+    evaluated together: ``x [K, B, in] -> [K, B, 4]``, with a hand-written backward pass.
 
     Built from the K single networks (so agent k starts with exactly the weights its own seed
     gives the single-seed loop) and exported back to their ``state_dict`` format
     (:meth:`state_dict_of`), so a job's ``checkpoint.pt`` loads into ``make_qnet`` like any other.
     The dueling head's advantage (4) and value (1) layers are stored as one ``[K, h, 5]`` layer: one
-    ``baddbmm`` instead of two, the same arithmetic per output."""
+    ``baddbmm`` instead of two, the same arithmetic per output.
+
+    Why a hand-written backward (:meth:`forward_cached` + :meth:`backward`) instead of autograd:
+    at one agent, the update of this 8-15-15-5 network is a few dozen tiny ops, and autograd's
+    graph recording and engine cost more than the arithmetic (measured: ``run_backward`` alone
+    was ~0.3 ms of a ~1.8 ms frame). The gradient is three ``bmm`` and two sums per layer, written
+    straight into the flat gradient the optimiser reads; ``tests/test_vectorized.py`` checks the
+    whole update against TorchRL's ``DQNLoss`` + ``torch.optim`` per agent."""
 
     def __init__(self, nets: list[nn.Module], activation: str) -> None:
         super().__init__()
@@ -53,14 +72,14 @@ class BatchedQNet(nn.Module):
             raise HopperError("a vectorised group needs at least one agent")
         first = nets[0]
         if isinstance(first, DuelingMlpDQNet):
-            self.dueling = True
+            self.form = "paper" if isinstance(first, PaperDuelingMlpDQNet) else "mean"
             hidden = [_linears(n.features) for n in nets]
             heads = [(_linears(n.advantage), _linears(n.value)) for n in nets]
             if any(len(a) != 1 or len(v) != 1 for a, v in heads):
                 raise HopperError("vectorised dueling networks need single-layer value and advantage heads")
             self.keys = [[f"features.{name}" for name, _ in hidden[0]], ["advantage.0", "value.0"]]
         elif isinstance(first, MLP):
-            self.dueling = False
+            self.form = "plain"
             layers = [_linears(n) for n in nets]
             hidden = [lay[:-1] for lay in layers]
             heads = [([lay[-1]], []) for lay in layers]
@@ -68,7 +87,18 @@ class BatchedQNet(nn.Module):
         else:
             raise HopperError(f"hydra/launcher=vectorized supports MLP and dueling Q networks, "
                               f"not {type(first).__name__}")
+        if any(m.bias is None for h, (a, v) in zip(hidden, heads, strict=True) for _, m in h + a + v):
+            raise HopperError("hydra/launcher=vectorized needs biases in every layer (agent.bias=true)")
+        if len({tuple(tuple(m.weight.shape) for _, m in h) for h in hidden}) != 1:
+            raise HopperError("the agents of one vectorised group need the same network shape "
+                              f"(got hidden layers {sorted({tuple(m.out_features for _, m in h) for h in hidden})}); "
+                              "with agent.layers_per_levels, maps spanning different numbers of height "
+                              "levels must run as separate sweeps")
+        if activation not in _DERIVATIVES:
+            raise HopperError(f"hydra/launcher=vectorized supports agent.activation in {sorted(_DERIVATIVES)}, "
+                              f"not {activation!r}")
         self.act = ACTIVATIONS[activation]()
+        self.derivative = _DERIVATIVES[activation]
         pieces: list[torch.Tensor] = []
         for i in range(len(hidden[0])):
             pieces.append(torch.stack([h[i][1].weight.detach().T for h in hidden]))
@@ -77,16 +107,17 @@ class BatchedQNet(nn.Module):
         pieces.append(torch.stack([torch.cat([m.bias.detach() for _, m in a + v])[None] for a, v in heads]))
         self.shapes = [p.shape for p in pieces]
         self.num_agents = len(nets)
-        # One flat parameter, with the layers' weights as leaf views into it and their gradients as
-        # views into its gradient (autograd accumulates into an existing .grad in place): the
-        # optimiser then updates one tensor, ~5 ops instead of ~5 per layer tensor (measured: the
-        # K = 16 update's optimiser step went from ~300 to ~60 us of CPU).
+        # One flat parameter, the layers' weights views into it and their gradients views into its
+        # gradient: the optimiser updates one tensor (~5 ops instead of ~5 per layer tensor), and
+        # :meth:`backward` writes each layer's gradient in place with ``out=``.
         self.flat = nn.Parameter(torch.cat([p.reshape(-1) for p in pieces]))
         self.flat.grad = torch.zeros_like(self.flat)
-        weights = [w.requires_grad_() for w in self.split(self.flat.detach())]
-        for w, g in zip(weights, self.split(self.flat.grad), strict=True):
-            w.grad = g
+        weights = self.split(self.flat.detach())
+        grads = self.split(self.flat.grad)
+        # No tensor the forward and backward passes touch requires grad (the weights are views of
+        # ``flat.detach()``), so no autograd graph is recorded and no ``no_grad`` context is needed.
         self.layers = tuple(zip(weights[0::2], weights[1::2], strict=True))
+        self.grads = tuple(zip(grads[0::2], grads[1::2], strict=True))
 
     def split(self, flat: torch.Tensor) -> list[torch.Tensor]:
         """Views of a flat tensor laid out like :attr:`flat` (weights, gradients, optimiser state):
@@ -98,18 +129,44 @@ class BatchedQNet(nn.Module):
             at += n
         return out
 
-    def zero_grad_(self) -> None:
-        self.flat.grad.zero_()  # in place: the layers' .grad are views of it
+    def combine(self, out: torch.Tensor) -> torch.Tensor:
+        """Q values from the last layer's outputs (``[..., 4]`` advantages + ``[..., 1]`` value when dueling)."""
+        if self.form == "plain":
+            return out
+        advantage, value = out[..., :-1], out[..., -1:]
+        if self.form == "paper":
+            return value + advantage  # PaperDuelingMlpDQNet (Eq. 14 as printed)
+        return value + advantage - advantage.mean(dim=-1, keepdim=True)  # DuelingMlpDQNet's combination
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward_cached(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """``(Q [K, B, 4], inputs of every layer)``: what :meth:`backward` needs."""
+        inputs = [x]
         h = x
         for w, b in self.layers[:-1]:
             h = self.act(torch.baddbmm(b, h, w))
-        out = torch.baddbmm(self.layers[-1][1], h, self.layers[-1][0])
-        if not self.dueling:
-            return out
-        advantage, value = out[..., :-1], out[..., -1:]
-        return value + advantage - advantage.mean(dim=-1, keepdim=True)  # DuelingMlpDQNet's combination
+            inputs.append(h)
+        return self.combine(torch.baddbmm(self.layers[-1][1], h, self.layers[-1][0])), inputs
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.forward_cached(x)[0]
+
+    def backward(self, inputs: list[torch.Tensor], d_q: torch.Tensor) -> None:
+        """Write the gradient of a loss into :attr:`flat`'s ``.grad`` (replacing what was there):
+        ``d_q [K, n, 4]`` is the loss's derivative with respect to the Q values of the first ``n``
+        rows of the :meth:`forward_cached` call that returned ``inputs``."""
+        n = d_q.shape[1]
+        if self.form == "plain":
+            d = d_q
+        else:  # d Q_j / d A_i = [i = j] - 1/4 (mean form) or [i = j] (paper form); d Q_j / d V = 1
+            d_value = d_q.sum(-1, keepdim=True)
+            d = torch.cat([d_q - d_value / d_q.shape[-1] if self.form == "mean" else d_q, d_value], -1)
+        for i in range(len(self.layers) - 1, -1, -1):
+            x = inputs[i][:, :n]
+            w_grad, b_grad = self.grads[i]
+            torch.bmm(x.transpose(1, 2), d, out=w_grad)
+            torch.sum(d, 1, keepdim=True, out=b_grad)
+            if i:
+                d = self.derivative(torch.bmm(d, self.layers[i][0].transpose(1, 2)), x)
 
     def tensors_of(self, k: int, flat: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Agent k's slices of ``flat`` (default: the weights; or e.g. optimiser state laid out
@@ -120,7 +177,7 @@ class BatchedQNet(nn.Module):
         for name, w, b in zip(self.keys[0], ws[:-1], bs[:-1], strict=True):
             out[f"{name}.weight"], out[f"{name}.bias"] = w[k].T.clone(), b[k, 0].clone()
         w, b = ws[-1][k], bs[-1][k, 0]
-        if self.dueling:
+        if self.form != "plain":
             out["advantage.0.weight"], out["advantage.0.bias"] = w[:, :-1].T.clone(), b[:-1].clone()
             out["value.0.weight"], out["value.0.bias"] = w[:, -1:].T.clone(), b[-1:].clone()
         else:
@@ -172,7 +229,8 @@ class BatchedReplay:
 
     def sample(self, uniform: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor | None]:
         """One minibatch per agent from ``uniform`` ``[K, B]`` draws in [0, 1) (each agent's own):
-        ``(index [K, B], batch, importance weights [K, B] or None)``."""
+        ``(index [K, B], batch, importance weights [K, B] or None)``; ``batch["terminated"]`` is
+        0/1 floats (what the TD target multiplies by)."""
         if self.sampler is None:
             index = (uniform * self.size).long().clamp_(max=self.size - 1)
             weight = None
@@ -182,7 +240,7 @@ class BatchedReplay:
         rows = self.data.gather(1, index.unsqueeze(-1).expand(-1, -1, self.width))
         d = self.obs_dim
         batch = {"obs": rows[..., :d], "action": rows[..., d].long(), "reward": rows[..., d + 1],
-                 "next_obs": rows[..., d + 2: 2 * d + 2], "terminated": rows[..., -1] > 0.5}
+                 "next_obs": rows[..., d + 2: 2 * d + 2], "terminated": rows[..., -1]}  # 0/1 floats
         return index, batch, weight
 
 
@@ -221,6 +279,7 @@ class BatchedPrioritizedSampler(Sampler):
         self.block_min = torch.full((k, self.blocks), torch.inf, dtype=torch.float64)
         self.max_priority = torch.ones(k, dtype=torch.float64)  # raw; TorchRL's default before any update
         self.rows = torch.arange(k)
+        self.first_block = self.rows[:, None] * self.blocks  # agent k's blocks start here in the flat view
 
     def state_dict(self) -> dict[str, Any]:
         return {"priority": self.priority.clone(), "block_sum": self.block_sum.clone(),
@@ -243,7 +302,7 @@ class BatchedPrioritizedSampler(Sampler):
     # -- writes ----------------------------------------------------------------------------------
     def _blocks_of(self, blk: torch.Tensor) -> torch.Tensor:
         """The entries of blocks ``blk [K, n]`` (agent k's own blocks): ``[K, n, block]``."""
-        flat = (self.rows[:, None] * self.blocks + blk).reshape(-1)
+        flat = (self.first_block + blk).reshape(-1)
         rows = self.priority.view(self.num_agents * self.blocks, self.block).index_select(0, flat)
         return rows.view(*blk.shape, self.block)
 
@@ -264,7 +323,6 @@ class BatchedPrioritizedSampler(Sampler):
         self.block_sum[:, b] = rows.sum(-1)
         self.block_min[:, b] = torch.where(rows > 0, rows, torch.inf).min(-1).values
 
-    @torch.no_grad()
     def update_priority(self, index: torch.Tensor, priority: torch.Tensor, *, storage: Any = None) -> None:
         """Set raw priorities ``priority [K, n]`` at ``index [K, n]`` (agent k's row only)."""
         priority = priority.detach().to(torch.float64)

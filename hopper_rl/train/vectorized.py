@@ -46,6 +46,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import torch
@@ -56,7 +57,9 @@ from tqdm import tqdm
 from hopper_rl.agents import anneal_beta, make_qnet
 from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet, BatchedReplay
 from hopper_rl.agents.loss import OPTIMIZERS
+from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.env import make_env
+from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
 from hopper_rl.record import make_recorder
 from hopper_rl.train.checkpoint import FORMAT, atomic_save, config_changes, load_checkpoint, terrain_state
@@ -117,9 +120,7 @@ def check_supported(cfg: DictConfig) -> None:
         (str(a.loss) != "l2", f"agent.loss={a.loss} (l2 only)"),
         (str(a.get("loss_reduction", "mean")) not in ("mean", "sum"), "agent.loss_reduction"),
         (str(a.optimizer) not in OPTIMIZERS, f"agent.optimizer={a.optimizer}"),
-        # readings of issue 11 that the batched networks, memories and tables do not implement (yet)
-        (str(a.get("dueling_form", "mean")) != "mean", f"agent.dueling_form={a.get('dueling_form')}"),
-        (a.get("layers_per_levels", None) is not None, "agent.layers_per_levels"),
+        # readings of issue 11 that the batched memories and tables do not implement (yet)
         (str(cfg.replay.get("sampling", "independent")) != "independent",
          f"replay.sampling={cfg.replay.get('sampling')}"),
         (float(cfg.env.get("slip", 0.0) or 0.0) != 0.0, f"env.slip={cfg.env.get('slip')}"),
@@ -190,6 +191,8 @@ class Rovers:
         self.reward = torch.cat([torch.as_tensor(x.reward, dtype=torch.float32) for x in t])
         self.terminal = torch.cat([torch.as_tensor(x.terminal) for x in t])
         self.goal_hit = torch.cat([torch.as_tensor(x.reached_goal) for x in t])
+        self.flat_next, self.flat_reward = self.next_state.reshape(-1), self.reward.reshape(-1)
+        self.flat_terminal, self.flat_goal = self.terminal.reshape(-1), self.goal_hit.reshape(-1)
         self.obs = torch.cat([e.observations for e in self.envs])
         self.start = torch.tensor([e.terrain.index(e.terrain.start) for e in self.envs]) + self.offset
         self.random_start = torch.tensor([e.start_mode == "random" for e in self.envs])
@@ -211,9 +214,9 @@ class Rovers:
         return torch.where(self.random_start, pick + self.offset, self.start)
 
     def step(self, action: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        s = self.state
-        nxt, reward, term, goal = self.next_state[s, action], self.reward[s, action], self.terminal[s, action], \
-            self.goal_hit[s, action]
+        at = self.state * NUM_ACTIONS + action  # one flat index for the four [cells * actions] tables
+        nxt, reward = self.flat_next.index_select(0, at), self.flat_reward.index_select(0, at)
+        term, goal = self.flat_terminal.index_select(0, at), self.flat_goal.index_select(0, at)
         self.steps += 1
         truncated = (self.steps >= self.max_steps) & ~term
         return nxt, reward, term, goal, term | truncated
@@ -229,7 +232,8 @@ class Learners:
         for j in jobs:  # agent k's initial weights: what make_qnet gives under its own seed
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(int(j.cfg.seed))
-                nets.append(make_qnet(j.cfg.agent, obs_dim, j.inputs.terrain.levels.size))
+                nets.append(make_qnet(j.cfg.agent, obs_dim, j.inputs.terrain.levels.size,
+                                      height_levels=count_height_levels(j.inputs.terrain.levels)))
         k = len(jobs)
         self.net = BatchedQNet(nets, str(a.activation))
         self.target = BatchedQNet(nets, str(a.activation)).requires_grad_(False)
@@ -250,55 +254,64 @@ class Learners:
         self.updates = 0
         self.loss_sum = torch.zeros(k, dtype=torch.float64)
 
-    @torch.no_grad()
     def act(self, obs: torch.Tensor, coin: torch.Tensor, random_action: torch.Tensor) -> torch.Tensor:
         greedy = self.net(obs.unsqueeze(1)).squeeze(1).argmax(-1)
         return torch.where(coin < self.eps, (random_action * 4).long().clamp_(max=3), greedy)
 
-    @torch.no_grad()
     def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor,
                   q_next: torch.Tensor | None = None) -> torch.Tensor:
-        """``r + γ (1 - terminated) Q_target(s', a*)``; ``next_obs [K, n, D]``, the rest ``[K, n]``."""
+        """``r + γ (1 - terminated) Q_target(s', a*)``; ``next_obs [K, n, D]``, the rest ``[K, n]``
+        (``terminated`` as 0/1 floats, as the replay memory stores it)."""
         q_target = self.target(next_obs)
         chooser = (self.net(next_obs) if q_next is None else q_next) if self.double else q_target
         best = q_target.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
-        return reward + self.gamma * (~terminated).float() * best
+        return reward + self.gamma * (1.0 - terminated) * best
 
     def learn(self, uniform: torch.Tensor, new: tuple | None) -> torch.Tensor | None:
         """One update of every agent from its own minibatch (``uniform [K, B]``); with ``new`` =
         ``(reward, next_obs, terminated)`` of the frame just collected, also returns its TD target
         under the pre-update networks (the accumulated Qtarget), from the same no-grad pass as the
         minibatch's next states."""
-        b = self.batch_size
-        index, batch, weight = self.replay.sample(uniform)
-        s, s2 = batch["obs"], batch["next_obs"]
-        reward, terminated, nexts = batch["reward"], batch["terminated"], s2
-        if new is not None:  # the frame just collected rides along in the no-grad passes
-            reward = torch.cat([reward, new[0][:, None]], 1)
-            terminated = torch.cat([terminated, new[2][:, None]], 1)
-            nexts = torch.cat([s2, new[1].unsqueeze(1)], 1)
-        q = self.net(s)
-        y = self.td_target(reward, nexts, terminated)
-        td = q[:, :b].gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1) - y[:, :b]
-        # DQNLoss's reduction (torchrl.objectives.utils._reduce): with importance weights, "mean"
-        # is the weighted average sum(w * td^2) / sum(w), "sum" is sum(w * td^2)
-        sq = td.pow(2)
-        if weight is None:
-            loss = sq.mean(1) if self.mean else sq.sum(1)
-        else:
-            loss = (sq * weight).sum(1) / weight.sum(1) if self.mean else (sq * weight).sum(1)
-        self.net.zero_grad_()
-        loss.sum().backward()  # a sum: each agent's gradient is its own loss's
-        self.optim.step()
-        if self.replay.sampler is not None:
-            self.replay.sampler.update_priority(index, td.detach().abs())
+        loss, y = self.update(uniform, *(new if new is not None else (None, None, None)))
         self.updates += 1
         self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
         if self.updates % self.interval == 0:
-            with torch.no_grad():
-                self.target.flat.copy_(self.net.flat)
-        self.loss_sum += loss.detach().double()
-        return None if new is None else y[:, b]
+            self.target.flat.detach().copy_(self.net.flat.detach())
+        self.loss_sum += loss.double()
+        return None if new is None else y[:, self.batch_size]
+
+    def update(self, uniform: torch.Tensor, new_reward: torch.Tensor | None, new_next_obs: torch.Tensor | None,
+               new_terminated: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The arithmetic of one update, tensors in and out: sample, TD targets, loss, gradient,
+        optimiser step, new priorities. Returns ``(loss [K], TD targets [K, B (+1)])``."""
+        b = self.batch_size
+        index, batch, weight = self.replay.sample(uniform)
+        s, s2, action = batch["obs"], batch["next_obs"], batch["action"]
+        reward, terminated, nexts = batch["reward"], batch["terminated"], s2
+        if new_reward is not None:  # the frame just collected rides along in the target passes
+            reward = torch.cat([reward, new_reward[:, None]], 1)
+            terminated = torch.cat([terminated, new_terminated[:, None].float()], 1)
+            nexts = torch.cat([s2, new_next_obs.unsqueeze(1)], 1)
+        # Double DQN's chooser Q(s', .) comes from the same online pass as Q(s, .): one forward
+        # over [s; s'] whose first b rows the backward pass uses
+        q_all, inputs = self.net.forward_cached(torch.cat([s, nexts], 1) if self.double else s)
+        y = self.td_target(reward, nexts, terminated, q_all[:, b:] if self.double else None)
+        td = q_all[:, :b].gather(-1, action.unsqueeze(-1)).squeeze(-1) - y[:, :b]
+        # DQNLoss's reduction (torchrl.objectives.utils._reduce): with importance weights, "mean"
+        # is the weighted average sum(w * td^2) / sum(w), "sum" is sum(w * td^2); d_td its derivative
+        sq = td * td
+        if weight is None:
+            loss, d_td = (sq.mean(1), td * (2.0 / b)) if self.mean else (sq.sum(1), td * 2.0)
+        else:
+            total = weight.sum(1, keepdim=True) if self.mean else 1.0
+            loss = (sq * weight).sum(1, keepdim=True).div_(total).squeeze(1)
+            d_td = td * weight * 2.0 / total
+        d_q = torch.zeros_like(q_all[:, :b]).scatter_(-1, action.unsqueeze(-1), d_td.unsqueeze(-1))
+        self.net.backward(inputs, d_q)
+        self.optim.step()
+        if self.replay.sampler is not None:
+            self.replay.sampler.update_priority(index, td.abs())
+        return loss, y
 
     def optimizer_state_of(self, k: int) -> dict:
         """Agent k's slice of the optimiser state, in ``torch.optim``'s format for its own network
@@ -395,6 +408,10 @@ class _GroupRun:
         self.total = int(cfg.collector.total_frames)
         self.eval_every = int(cfg.eval.every_frames)
         self.frames = 0
+        # the β schedule's settings read once: an OmegaConf attribute read per frame costs more than the
+        # schedule itself
+        self.beta_schedule = SimpleNamespace(**{key: cfg.replay.get(key) for key in
+                                                ("beta", "beta_end", "beta_anneal_frames")})
         self.generators = [torch.Generator().manual_seed(int(j.cfg.seed)) for j in jobs]
         self.columns = RANDOM_COLUMNS + learners.batch_size * learners.updates_per_frame
         self.block: torch.Tensor | None = None
@@ -434,18 +451,20 @@ class _GroupRun:
             if len(ln.replay) >= ln.learning_starts and ln.updates_per_frame:
                 b = ln.batch_size
                 if ln.replay.sampler is not None:
-                    anneal_beta(ln.replay, self.cfg.replay, self.frames, self.total)
+                    anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
                 for i in range(ln.updates_per_frame):
                     new = (reward, next_obs, term) if i == 0 else None
                     out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], new)
                     y = out if i == 0 else y
             if y is None:
-                y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), term[:, None]).squeeze(1)
-            self.track(reward, y, nxt, term & goal, done)
-            rv.state = torch.where(done, rv.draw_start(u[:, 2]), nxt)
-            rv.steps = torch.where(done, 0, rv.steps)
-            if self.recording:
-                self.history[0] = torch.where(done, rv.state - rv.offset, self.history[0])
+                y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), term[:, None].float()).squeeze(1)
+            if self.track(reward, y, nxt, term & goal, done):  # an episode ended: new start cells there
+                rv.state = torch.where(done, rv.draw_start(u[:, 2]), nxt)
+                rv.steps = torch.where(done, 0, rv.steps)
+                if self.recording:
+                    self.history[0] = torch.where(done, rv.state - rv.offset, self.history[0])
+            else:
+                rv.state = nxt
             if self.frames % self.eval_every == 0:
                 self.evaluate()
             if self.frames % 1000 == 0:
@@ -454,14 +473,15 @@ class _GroupRun:
         bar.close()
 
     def track(self, reward: torch.Tensor, y: torch.Tensor, nxt: torch.Tensor, success: torch.Tensor,
-              done: torch.Tensor) -> None:
-        """Running returns and accumulated Qtargets; a row per finished episode (as EpisodeTracker)."""
+              done: torch.Tensor) -> bool:
+        """Running returns and accumulated Qtargets; a row per finished episode (as EpisodeTracker).
+        Whether any episode ended."""
         self.ret += reward
         self.qtarget += y
         if self.recording:
             self.history[self.rovers.steps, self.agents] = nxt - self.rovers.offset
         if not bool(done.any()):
-            return
+            return False
         ln, seconds = self.learners, round(time.perf_counter() - self.t0, 3)
         for k in done.nonzero().flatten().tolist():
             log = self.logs[k]
@@ -482,6 +502,7 @@ class _GroupRun:
         self.qtarget[done] = 0.0
         self.loss_mark[done] = ln.loss_sum[done]
         self.count_mark[done] = ln.updates
+        return True
 
     @torch.no_grad()
     def evaluate(self) -> None:
