@@ -296,3 +296,15 @@ def test_settings_the_engine_does_not_run_are_refused_not_ignored(override):
     check_supported(compose_cfg("record.mode=save"))  # the paper's agent, recorded, runs
     with pytest.raises(HopperError, match="hydra/launcher=vectorized does not support"):
         check_supported(compose_cfg(override))
+
+
+def test_agents_with_different_network_shapes_cannot_share_a_group():
+    # agent.layers_per_levels gives maps that span different numbers of height levels nets of
+    # different depths: one group cannot stack them, and says so in one line
+    from hopper_rl.errors import HopperError
+
+    a = compose_cfg("agent=double_dueling", "agent.layers_per_levels=2").agent
+    shallow, deep = make_qnet(a, 8, height_levels=2), make_qnet(a, 8, height_levels=6)
+    BatchedQNet([shallow, make_qnet(a, 8, height_levels=1)], "relu")  # 1 and 2 levels: one layer each
+    with pytest.raises(HopperError, match="same network shape"):
+        BatchedQNet([shallow, deep], "relu")
