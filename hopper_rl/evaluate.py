@@ -3,7 +3,8 @@
 The network and the environment settings (observation, rewards, off-map rule, step cap) come
 from the checkpoint. The terrain is the checkpoint's own unless the command line overrides any
 ``terrain`` key, e.g. ``terrain=B terrain.perturb.percent=3`` to test a pre-trained policy on a
-perturbed map. Prints JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}}``. With
+perturbed map. Prints JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}, "gaps":
+{"energy", "discounted"}}`` (:func:`hopper_rl.train.evaluation.gaps`). With
 stochastic transitions (the checkpoint's ``env.slip``, or ``slip=p`` here) it adds
 ``"stochastic"``: the greedy policy's exact success probability, expected energy, steps and return
 under slip, a Monte-Carlo estimate of them (``slip_episodes`` rollouts) and the slip-aware
@@ -34,7 +35,7 @@ from hopper_rl.errors import HopperError, exit_on_error
 from hopper_rl.oracle import solve
 from hopper_rl.terrain import make_terrain
 from hopper_rl.train.checkpoint import load_checkpoint, terrain_from_state
-from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
+from hopper_rl.train.evaluation import gaps, greedy_q_table, greedy_rollout
 
 PRETRAINED = Path(__file__).resolve().parent.parent / "checkpoints" / "pretrained.pt"
 
@@ -120,7 +121,8 @@ def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
         "min_energy": plan.min_energy.energy, "min_energy_steps": plan.min_energy.steps,
         "discounted_optimum": plan.discounted.value}
     optimal = bool(oracle and greedy.reached and abs(greedy.energy - oracle["min_energy"]) < 1e-9)
-    out = {"terrain": terrain.name, "greedy": greedy.to_json(), "optimal": optimal, "oracle": oracle}
+    out = {"terrain": terrain.name, "greedy": greedy.to_json(), "optimal": optimal, "oracle": oracle,
+           "gaps": None if oracle is None else gaps(greedy, oracle["min_energy"], oracle["discounted_optimum"])}
     slip = trained.env.get("slip", 0.0) if cfg.get("slip") is None else cfg.slip
     if float(slip) != 0.0:  # Eq. 3: the greedy policy scored under slip, exactly and by Monte-Carlo
         from hopper_rl.oracle import build_model

@@ -5,12 +5,17 @@
   plans on the run's map with the rewards the agent learns from (``agent.learning_reward`` if set,
   else ``env.reward``), and its action values for every cell become the table. The table then starts
   at (or next to) the fixed point the agent's own updates seek, and learning goes on from there.
-- A run's ``checkpoint.pt`` into the same network architecture: its Q weights are copied.
+- A run's ``checkpoint.pt`` (either engine's) into the same network architecture: its Q weights
+  are copied, and with ``target`` given its target network's weights too (the single-seed loop
+  and the vectorised engine both pass one). Only the networks: the optimiser state, ε and the
+  replay memory start fresh (``agent.eps_init`` etc. set the schedule). ``+agent.init_replay=true``
+  (load the replay memory too) is refused with one line: a finished checkpoint holds no replay
+  memory (the vectorised engine never saves one, the single-seed loop only in unfinished ones).
 
-The training loop needs one call, right after it builds the Q network::
+The training loop calls it right after it builds the Q network and its target::
 
     if cfg.agent.get("init"):
-        warm_start(qnet, cfg.agent.init, terrain, cfg.agent, cfg.env)
+        warm_start(qnet, cfg.agent.init, terrain, cfg.agent, cfg.env, target=target_net)
 """
 
 from __future__ import annotations
@@ -38,9 +43,30 @@ def learning_rewards(agent: Any, env: Any) -> Rewards:
     return agent_learning_rewards(r, agent) or r
 
 
+def target_state_of(saved: dict, like: dict) -> dict:
+    """A checkpoint's ``target`` in a plain Q network's ``state_dict`` keys (``like``'s).
+
+    The vectorised engine saves the target net's own ``state_dict``; the single-seed loop saves
+    the loss's target parameters (``DQNLoss.target_value_network_params``), whose keys carry the
+    actor's module path in front of the network's (e.g. ``module.0.module.features.0.weight``):
+    each network key is matched to the one saved key equal to it or ending in ``.KEY``."""
+    out = {}
+    for key in like:
+        hits = [k for k in saved if k == key or k.endswith("." + key)]
+        if len(hits) != 1:
+            raise KeyError(f"target network key {key}: {len(hits)} matches in the checkpoint")
+        out[key] = saved[hits[0]]
+    return out
+
+
 @torch.no_grad()
-def warm_start(qnet: torch.nn.Module, init: str | Path, terrain: Terrain, agent: Any, env: Any) -> str:
-    """Initialise ``qnet`` from ``init``; returns what was loaded. One-line errors on a mismatch."""
+def warm_start(qnet: torch.nn.Module, init: str | Path, terrain: Terrain, agent: Any, env: Any,
+               target: torch.nn.Module | None = None) -> str:
+    """Initialise ``qnet`` (and ``target``, if given) from ``init``; returns what was loaded.
+    One-line errors on a mismatch."""
+    if agent.get("init_replay"):
+        raise HopperError("agent.init_replay is not supported: a finished run's checkpoint holds no replay "
+                          "memory (the warm start loads the network and its target only)")
     path = PRETRAINED if str(init) == "pretrained" else Path(str(init))
     if is_planner_file(path):
         if not isinstance(qnet, QTable):
@@ -56,6 +82,8 @@ def warm_start(qnet: torch.nn.Module, init: str | Path, terrain: Terrain, agent:
             raise HopperError(f"agent.init: planner gave {tuple(q.shape)} values, "
                               f"the table holds {tuple(qnet.q.shape)}")
         qnet.q.copy_(q)
+        if target is not None:
+            target.load_state_dict(qnet.state_dict())  # a plan has no separate target: the same table
         return f"planner {path}"
     # (hopper_rl.train.checkpoint sits above this layer, so the run checkpoint is read here)
     if not path.is_file():
@@ -68,7 +96,11 @@ def warm_start(qnet: torch.nn.Module, init: str | Path, terrain: Terrain, agent:
         raise HopperError(f"agent.init: {path}: neither a planner nor a run checkpoint")
     try:
         qnet.load_state_dict(ckpt["qnet"])
+        if target is not None:
+            if not isinstance(ckpt.get("target"), dict):
+                raise HopperError(f"agent.init: {path} holds no target network")
+            target.load_state_dict(target_state_of(ckpt["target"], ckpt["qnet"]))
     except (RuntimeError, KeyError, TypeError) as exc:
-        first = str(exc).split("\n")[0]
+        first = str(exc).split("\n")[0].strip("'\"")
         raise HopperError(f"agent.init: {path} holds another network: {first}") from None
     return f"checkpoint {path}"

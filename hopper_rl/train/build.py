@@ -13,6 +13,7 @@ were.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -70,14 +71,20 @@ def build(cfg: DictConfig, inputs: Inputs) -> Parts:
     postproc, reward_key = learning_reward_postproc(env, agent)
     qnet = make_qnet(agent, obs_dim, inputs.terrain.levels.size,
                      height_levels=count_height_levels(inputs.terrain.levels))  # agent.layers_per_levels
+    warm_target = None
     if agent.get("init"):  # agent.init=PATH | pretrained: warm start (before the loss copies the target net)
         from hopper_rl.agents.warm_start import warm_start
 
-        warm_start(qnet, agent.init, inputs.terrain, agent, cfg.env)
+        warm_target = copy.deepcopy(qnet)
+        warm_start(qnet, agent.init, inputs.terrain, agent, cfg.env, target=warm_target)
     actor = make_actor(qnet, env.action_spec_unbatched)
     explore = EGreedyModule(env.action_spec, eps_init=float(agent.eps_init), eps_end=float(agent.eps_end),
                             annealing_num_steps=int(agent.eps_anneal_steps))
     loss, target_updater = make_loss(agent, actor, qnet)
+    if warm_target is not None:
+        # the loss copied the loaded Q net as its target; the checkpoint's own target replaces it
+        # (the plain target net's tensors are the loss's target parameters: an in-place load)
+        loss.nets.target.load_state_dict(warm_target.state_dict())
     loss.set_keys(reward=reward_key)
     buffer = make_replay(cfg.replay, int(agent.batch_size), seed=seed)
     return Parts(

@@ -15,7 +15,11 @@ class GreedyResult:
     reached: bool
     energy: float | None  # minus the move rewards, when the goal was reached
     steps: int
-    discounted_return: float
+    discounted_return: float  # along ``path`` (for a loop: up to the first revisit)
+    # the γ-discounted return of one episode flown greedily: for a loop, the cycle repeated to the
+    # step cap (a deterministic policy that revisits a cell goes round it until the episode is cut);
+    # otherwise the path's. What the discounted gap compares with the oracle's optimum.
+    episode_return: float
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -36,12 +40,14 @@ def greedy_rollout(q_table: torch.Tensor, env: HopperEnv, gamma: float,
     for ever). Scored with ``env``'s own rewards."""
     policy = q_table.argmax(dim=-1).tolist()
     table, terrain = env.table, env.terrain
+    cap = max_steps or env.max_steps
     s = terrain.index(terrain.start)
-    seen, path = {s}, [terrain.start]
-    ret, discount, reached, move_reward_sum = 0.0, 1.0, False, 0.0
-    for _ in range(max_steps or env.max_steps):
+    seen, path, rewards = {s}, [terrain.start], []
+    ret, discount, reached, move_reward_sum, looped = 0.0, 1.0, False, 0.0, False
+    for _ in range(cap):
         a = policy[s]
         r = float(table.reward[s, a])
+        rewards.append(r)
         reached = bool(table.reached_goal[s, a])
         ret += discount * r
         discount *= gamma
@@ -50,7 +56,26 @@ def greedy_rollout(q_table: torch.Tensor, env: HopperEnv, gamma: float,
         s = int(table.next_state[s, a])
         path.append(terrain.cell(s))
         if terminal or s in seen:
+            looped = not terminal
             break
         seen.add(s)
+    episode = ret
+    if looped:  # the cycle from the revisited cell's first visit, flown on to the step cap
+        cycle = rewards[path.index(path[-1]):]
+        for t in range(len(rewards), cap):
+            episode += discount * cycle[(t - len(rewards)) % len(cycle)]
+            discount *= gamma
     energy = round(-move_reward_sum, 9) + 0.0 if reached else None  # + 0.0: no "-0.0"
-    return GreedyResult(path, reached, energy, len(path) - 1, ret)
+    return GreedyResult(path, reached, energy, len(path) - 1, ret, episode)
+
+
+def gaps(greedy: GreedyResult, min_energy: float, discounted_optimum: float) -> dict:
+    """The greedy path against the oracle, on both objectives (issue 11 §1):
+
+    - ``energy``: its energy minus the min-energy path's (the mission's objective, the path the
+      paper calls optimal); ``None`` when it does not reach the goal;
+    - ``discounted``: the oracle's optimal γ-discounted return from the start
+      (:mod:`hopper_rl.oracle.discounted`) minus the greedy episode's
+      (:attr:`GreedyResult.episode_return`): the objective the agent optimises; 0 when optimal."""
+    energy = None if greedy.energy is None else round(greedy.energy - min_energy, 9) + 0.0
+    return {"energy": energy, "discounted": round(discounted_optimum - greedy.episode_return, 12) + 0.0}

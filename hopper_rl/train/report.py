@@ -22,6 +22,8 @@ def format_summary(s: dict, run_dir: Path) -> str:
         f"  converged episode: {_fmt(s['converged_episode'])}",
         f"  greedy path : {verdict}",
         f"      energy {_fmt(g['energy'])}  steps {g['steps']}  discounted return {g['discounted_return']:.4f}",
+        *([f"      gaps to the oracle: energy {_fmt(s['gaps']['energy'])}  "
+           f"discounted {s['gaps']['discounted']:.4f}"] if s.get("gaps") else []),
         f"  oracle      : energy {o['min_energy']}  steps {o['min_energy_steps']}  "
         f"discounted optimum {o['discounted_optimum']:.4f}"
         + ("" if o["discounted_reaches_goal"] else " (the discounted optimum never goes)"),

@@ -39,6 +39,7 @@ gives the same results (same seeds, same draws).
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -58,12 +59,13 @@ from hopper_rl.agents import anneal_beta, make_qnet
 from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet, BatchedReplay
 from hopper_rl.agents.loss import OPTIMIZERS
 from hopper_rl.agents.networks import count_height_levels
+from hopper_rl.agents.warm_start import warm_start
 from hopper_rl.env import make_env
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
 from hopper_rl.record import make_recorder
 from hopper_rl.train.checkpoint import FORMAT, atomic_save, config_changes, load_checkpoint, terrain_state
-from hopper_rl.train.evaluation import greedy_rollout
+from hopper_rl.train.evaluation import gaps, greedy_rollout
 from hopper_rl.train.inputs import Inputs
 from hopper_rl.train.metrics import EPISODE_FIELDS, EVAL_FIELDS, Convergence, CsvLog
 
@@ -98,10 +100,11 @@ class GroupInterrupted(BaseException):
 
 
 def group_key(cfg: DictConfig) -> str:
-    """Jobs with equal keys can be trained as one group: their configs agree but for the seed and
-    the map (with observations that do not depend on the map's size)."""
+    """Jobs with equal keys can be trained as one group: their configs agree but for the seed, the
+    map (with observations that do not depend on the map's size) and the warm start's checkpoint."""
     tree = OmegaConf.to_container(cfg, resolve=True)
     drop = ["seed", "resume"] + ([] if cfg.env.observation in ("onehot", "index") else ["terrain"])
+    tree["agent"].pop("init", None)  # each agent may start from its own checkpoint (agent.init)
     return json.dumps({k: v for k, v in tree.items() if k not in drop}, sort_keys=True, default=str)
 
 
@@ -228,15 +231,19 @@ class Learners:
     def __init__(self, jobs: list[Job], obs_dim: int) -> None:
         cfg = jobs[0].cfg
         a, r = cfg.agent, cfg.replay
-        nets = []
+        nets, targets = [], []
         for j in jobs:  # agent k's initial weights: what make_qnet gives under its own seed
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(int(j.cfg.seed))
                 nets.append(make_qnet(j.cfg.agent, obs_dim, j.inputs.terrain.levels.size,
                                       height_levels=count_height_levels(j.inputs.terrain.levels)))
+            targets.append(nets[-1])
+            if j.cfg.agent.get("init"):  # agent.init=PATH (per job): a run's network and its target
+                targets[-1] = copy.deepcopy(nets[-1])
+                warm_start(nets[-1], j.cfg.agent.init, j.inputs.terrain, j.cfg.agent, j.cfg.env, target=targets[-1])
         k = len(jobs)
         self.net = BatchedQNet(nets, str(a.activation))
-        self.target = BatchedQNet(nets, str(a.activation)).requires_grad_(False)
+        self.target = BatchedQNet(targets, str(a.activation)).requires_grad_(False)
         self.optim = OPTIMIZERS[str(a.optimizer)]([self.net.flat], lr=float(a.lr))
         self.double, self.gamma = bool(a.double), float(a.gamma)
         self.mean = str(a.get("loss_reduction", "mean")) == "mean"
@@ -548,6 +555,7 @@ class _GroupRun:
                 "optimal": bool(greedy.reached and greedy.energy is not None
                                 and math.isclose(greedy.energy, plan.min_energy.energy, abs_tol=1e-9)),
                 "steps_ratio": round(greedy.steps / plan.min_energy.steps, 4) if greedy.reached else None,
+                "gaps": gaps(greedy, plan.min_energy.energy, plan.discounted.value),  # both objectives
                 "oracle": oracle, "resumes": 0, "stop_rule": "stable", "fixed_point": None,  # the loop's keys
                 # the group: wall_seconds and frames_per_second above are the group's, per agent
                 "vectorized": {"agents": self.k, "aggregate_frames_per_second": round(self.k * self.frames / wall, 1)},
