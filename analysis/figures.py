@@ -1,7 +1,8 @@
 """The paper's figures (Figs. 9-21) from run logs, plus the greedy path's energy gap to the oracle.
 
 Every figure takes the runs of one condition (one or several seeds). Curves over seeds show each
-seed thin and their mean bold, with a ±1 standard-deviation band where there are two or more.
+seed thin and their median bold, with the interquartile range and the min-max range shaded where
+there are two or more (:func:`seed_statistics`).
 Colours are the Rerun recordings' (``hopper_rl.record.colours``), so a figure and a recording of
 the same run look alike.
 """
@@ -128,29 +129,45 @@ def _smooth(y: np.ndarray, window: int) -> np.ndarray:
     return np.concatenate([head, np.convolve(y, kernel, mode="valid")])
 
 
+def seed_statistics(series: list[np.ndarray], window: int) -> dict[str, np.ndarray]:
+    """Per episode 1..n, across seeds (each seed's running mean of ``window`` first): the median,
+    the quartiles (25 %, 75 %), min and max, and how many seeds reached that episode (seeds of
+    unequal length: the statistics at an episode use the seeds that reached it)."""
+    smoothed = [_smooth(np.asarray(s, dtype=float), window) for s in series if len(s)]
+    n = max((len(s) for s in smoothed), default=0)
+    stack = np.full((len(smoothed), n), np.nan)
+    for i, s in enumerate(smoothed):
+        stack[i, : len(s)] = s
+    if not n:
+        empty = np.array([])
+        return {"episode": empty, "median": empty, "q25": empty, "q75": empty, "min": empty, "max": empty,
+                "count": empty.astype(int), "smoothed": smoothed}
+    q25, median, q75 = np.nanpercentile(stack, [25, 50, 75], axis=0)
+    return {"episode": np.arange(1, n + 1), "median": median, "q25": q25, "q75": q75,
+            "min": np.nanmin(stack, axis=0), "max": np.nanmax(stack, axis=0),
+            "count": np.sum(~np.isnan(stack), axis=0), "smoothed": smoothed}
+
+
 def _seed_band(ax: plt.Axes, series: list[np.ndarray], label: str, colour: str, window: int,
-               limit: int | None = None) -> None:
-    """Each seed thin, the mean bold, ±1 sd shaded, over episodes 1..n (seeds of unequal length:
-    the statistics at an episode use the seeds that reached it)."""
+               limit: int | None = None) -> dict[str, np.ndarray] | None:
+    """Each seed thin, the median across seeds bold, the interquartile range shaded and the
+    min-max range shaded lighter (:func:`seed_statistics`). Why the median: a seed whose episodes
+    run to the step cap (1000) beside seeds at the optimum's ~50 drags a mean to the middle, where
+    no seed is."""
     if limit is not None:
         series = [s[:limit] for s in series]
     series = [s for s in series if len(s)]
     if not series:
-        return
-    smoothed = [_smooth(s, window) for s in series]
-    for s in smoothed if len(series) > 1 else []:
+        return None
+    st = seed_statistics(series, window)
+    for s in st["smoothed"] if len(series) > 1 else []:
         ax.plot(np.arange(1, len(s) + 1), s, color=colour, lw=0.5, alpha=0.35)
-    n = max(len(s) for s in smoothed)
-    stack = np.full((len(smoothed), n), np.nan)
-    for i, s in enumerate(smoothed):
-        stack[i, : len(s)] = s
-    mean = np.nanmean(stack, axis=0)
-    x = np.arange(1, n + 1)
-    ax.plot(x, mean, color=colour, lw=1.3, label=label)
+    x = st["episode"]
+    ax.plot(x, st["median"], color=colour, lw=1.3, label=label)
     if len(series) > 1:
-        count = np.sum(~np.isnan(stack), axis=0)
-        sd = np.where(count > 1, np.nanstd(np.where(count > 1, stack, 0.0), axis=0, ddof=0), np.nan)
-        ax.fill_between(x, mean - sd, mean + sd, color=colour, alpha=0.2, lw=0)
+        ax.fill_between(x, st["min"], st["max"], color=colour, alpha=0.08, lw=0, label="min-max over seeds")
+        ax.fill_between(x, st["q25"], st["q75"], color=colour, alpha=0.25, lw=0, label="interquartile range")
+    return st
 
 
 def fig_episode_metric(runs: list[Run], column: str, ylabel: str, path: Path, title: str,
@@ -163,7 +180,7 @@ def fig_episode_metric(runs: list[Run], column: str, ylabel: str, path: Path, ti
     ncols = 2 if magnify else 1
     fig, axes = plt.subplots(1, ncols, figsize=(6.2 * ncols, 3.6), squeeze=False)
     seeds = ",".join(str(r.seed) for r in runs)
-    label = f"mean over seeds {seeds}" if len(runs) > 1 else f"seed {seeds}"
+    label = f"median over seeds {seeds}" if len(runs) > 1 else f"seed {seeds}"
     ax = axes[0, 0]
     _seed_band(ax, series, label + (f" (running mean of {window})" if window > 1 else ""), "tab:blue", window)
     ax.set_xlabel("episode")

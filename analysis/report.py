@@ -114,6 +114,10 @@ def report(path: Path, out: Path | None = None, figures: bool = True) -> dict[st
              "1: frames to the first training episode that reached the goal; 2: its wall seconds; "
              "3: the episode from which the greedy path stayed the same (reaching the goal) to the end. "
              "Mean ± sample sd over seeds; a null indicator is shown as not reached, never filled in. "
+             "Gaps of the final greedy path to the oracle: energy above the min-energy path (the path the paper "
+             "calls optimal; seeds whose path reaches the goal) and the γ-discounted optimum's return minus the "
+             "greedy episode's (the objective the agent optimises); the paper's figures show neither (they plot "
+             "steps and accumulated Qtarget). "
              "Paper: Jiang et al. 2020, Table 3 (terrain B perturbed, one run each).", "", table]
     notes: list[str] = []
     written: list[Path] = []

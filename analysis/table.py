@@ -7,6 +7,12 @@ Indicators, per run (``summary.json``):
    the goal, to the end of training.
 A run where an indicator is null (never reached / never converged) is counted, never filled in:
 the cell says how many seeds reached it, and the mean is over those seeds only.
+
+Beside them, the final greedy path's two gaps to the oracle (``summary["gaps"]``): the energy gap
+(energy above the min-energy path, the path the paper calls optimal; seeds whose path reaches the
+goal) and the discounted gap (the oracle's optimal γ-discounted return minus the greedy episode's,
+the objective the agent optimises). The paper's figures show neither gap: they plot steps per
+episode and accumulated Qtarget, and call the min-energy path the optimum.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import statistics
 from typing import Any
 
 from analysis.load import Collection, Run
+from hopper_rl.evaluate import run_gaps
 from hopper_rl.train.report import PAPER_TABLE3
 
 # Jiang et al. 2020, Table 3 (terrain B perturbed; one run each): one copy, in the package.
@@ -67,6 +74,14 @@ def fmt_stats(st: dict[str, Any], name: str) -> str:
     return text
 
 
+def fmt_gap(st: dict[str, Any]) -> str:
+    """``mean ± sd`` of a gap to the oracle (3 decimals), with how many seeds have one."""
+    if st["reached"] == 0:
+        return "—"
+    text = f"{st['mean']:.3f}" + (f" ± {st['sd']:.3f}" if st["reached"] > 1 else "")
+    return text + (f" ({st['reached']} of {st['n']})" if st["reached"] < st["n"] else "")
+
+
 def group_rows(col: Collection) -> list[dict[str, Any]]:
     """One row per condition with every indicator's per-seed values and statistics."""
     rows = []
@@ -82,6 +97,7 @@ def group_rows(col: Collection) -> list[dict[str, Any]]:
             "greedy_reached": sum(bool(r.summary["greedy"]["reached"]) for r in runs),
             "optimal": sum(bool(r.summary.get("optimal")) for r in runs),
             "final_energy_gap": stats([_final_gap(r) for r in runs]),
+            "final_discounted_gap": stats([run_gaps(r.path, r.summary)["discounted"] for r in runs]),
         }
         row["indicators"] = {name: stats([indicator(r, name) for r in runs]) for name, _ in INDICATORS}
         paper = PAPER_TABLE3.get(int(pct)) if pct == int(pct) and str(first.summary.get("terrain", "")).startswith(
@@ -103,7 +119,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     head = ["condition", "seeds"]
     for _, label in INDICATORS:
         head += [label, "paper"]
-    head += ["greedy path reaches goal", "min-energy optimal", "frames run", "wall s"]
+    head += ["greedy path reaches goal", "min-energy optimal", "energy gap (reached)", "discounted gap",
+             "frames run", "wall s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
         cells = [row["condition"], ",".join(str(s) for s in row["seeds"])]
@@ -112,6 +129,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             cells.append(fmt_number(row["paper"][name], name) if row["paper"] else "—")
         n = len(row["seeds"])
         cells += [f"{row['greedy_reached']} of {n}", f"{row['optimal']} of {n}",
+                  fmt_gap(row["final_energy_gap"]), fmt_gap(row["final_discounted_gap"]),
                   fmt_stats(row["frames_run"], "frames"), fmt_stats(row["wall_seconds"], "seconds")]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -135,6 +135,20 @@ def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
     return out
 
 
+def score_run(run_dir: Path) -> dict:
+    """What ``python -m hopper_rl.evaluate checkpoint=RUN_DIR/checkpoint.pt`` prints: the run's final
+    network rolled out on its own terrain and scored against the oracle."""
+    cfg = OmegaConf.create({"checkpoint": str(Path(run_dir) / "checkpoint.pt"), "slip": None, "seed": 0})
+    return evaluate(cfg, terrain_overridden=False)
+
+
+def run_gaps(run_dir: Path, summary: dict) -> dict:
+    """Both gaps to the oracle of a run's final greedy path: its summary's, or, for a run written
+    before summaries carried them, the same numbers from its checkpoint (:func:`score_run`; the
+    summary's greedy path is the checkpoint network's)."""
+    return summary["gaps"] if "gaps" in summary else score_run(run_dir)["gaps"]
+
+
 @hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")
 @exit_on_error
 def main(cfg: DictConfig) -> None:

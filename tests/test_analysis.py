@@ -170,3 +170,39 @@ def test_energy_gap_series_matches_evals(sweep):
     assert int(last["reached"]) == 1
     assert float(last["energy_gap"]) == pytest.approx(float(last["energy"]) - summaries[0]["oracle"]["min_energy"])
     assert np.isclose(float(last["energy_gap"]), 0.0)  # the tiny map's run ends optimal
+
+
+def test_table_carries_both_gaps_of_each_seed(analysed):
+    result, out, summaries = analysed
+    row = json.loads((out / "table3.json").read_text())["rows"][0]
+    assert row["final_discounted_gap"]["values"] == [s["gaps"]["discounted"] for s in summaries]
+    assert row["final_energy_gap"]["values"] == [s["gaps"]["energy"] for s in summaries]
+    d = [s["gaps"]["discounted"] for s in summaries]
+    md = (out / "table3.md").read_text()
+    assert "| energy gap (reached) | discounted gap |" in md
+    assert f"| 0.000 ± 0.000 | {statistics.fmean(d):.3f} ± {statistics.stdev(d):.3f} |" in md
+
+
+def test_curves_show_the_median_with_interquartile_and_min_max_bands():
+    # three seeds of unequal length, read back from the drawn axes: the bold line is the median
+    # of the seeds that reached each episode, the two shaded bands the quartiles and the extremes
+    import matplotlib.pyplot as plt
+
+    from analysis.figures import _seed_band
+
+    fig, ax = plt.subplots()
+    series = [np.array([1.0, 2, 3, 4]), np.array([3.0, 3, 3]), np.array([10.0, 0])]
+    _seed_band(ax, series, "median", "tab:blue", window=1)
+    median = ax.get_lines()[-1]
+    assert median.get_xdata().tolist() == [1, 2, 3, 4]
+    assert median.get_ydata().tolist() == [3.0, 2.0, 3.0, 4.0]  # not the means 4.67, 1.67, 3, 4
+    minmax, iqr = ax.collections  # fill_between, in drawing order
+    # numpy's linear quartiles: [1, 3, 10] -> 2 and 6.5; [0, 2, 3] -> 1 and 2.5; [3, 3]; [4]
+    want = {"iqr": ([2.0, 1.0, 3.0, 4.0], [6.5, 2.5, 3.0, 4.0]), "minmax": ([1.0, 0.0, 3.0, 4.0], [10.0, 3.0, 3.0, 4.0])}
+    for name, band in (("iqr", iqr), ("minmax", minmax)):
+        vertices = band.get_paths()[0].vertices
+        lo, hi = want[name]
+        for x, y0, y1 in zip([1, 2, 3, 4], lo, hi, strict=True):
+            ys = {round(float(y), 9) for vx, y in vertices if vx == x}
+            assert {y0, y1} <= ys, (name, x, ys)
+    plt.close(fig)

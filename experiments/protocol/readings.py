@@ -3,9 +3,9 @@
 Reads a sweep of ``python -m hopper_rl.run`` jobs (any launcher) and writes one Markdown table per
 experiment: first success (Table 3's indicators 1-2, beside the paper's), the greedy path at the end
 (reached / min-energy optimal / how it fails: a loop, a hazard, the step cap), both gaps to the
-oracle (min energy, and the γ-discounted return the agent actually optimises), the converged episode
-(indicator 3, greedy reading), and the behaviour reading: success rate and median steps of the last
-100 training episodes (ε = 0.1) against the min-energy path's steps.
+oracle (min energy, and the γ-discounted return the agent actually optimises; ``summary["gaps"]``),
+the converged episode (indicator 3, greedy reading), and the behaviour reading: success rate and
+median steps of the last 100 training episodes (ε = 0.1) against the min-energy path's steps.
 
     python experiments/protocol/readings.py SWEEP_DIR --out experiments/protocol/readings.md
 """
@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from hopper_rl.evaluate import run_gaps  # noqa: E402
 from hopper_rl.train.report import PAPER_TABLE3  # noqa: E402
 
 LAST = 100  # training episodes in the behaviour reading
@@ -74,8 +75,12 @@ def main() -> None:
     lines = [f"# The paper's protocol, two readings ({sum(map(len, runs.values()))} runs)", "",
              f"`python experiments/protocol/readings.py {args.sweep} --out {args.out}`. Mean ± sd over seeds; "
              "'k/n' counts seeds. Energy gap: the final greedy path's energy above the min-energy optimum "
-             "(reached paths only). Discounted gap: the oracle's optimal γ-discounted return minus the greedy "
-             f"path's. Behaviour: the last {LAST} training episodes (ε-greedy).", "",
+             "(reached paths only): the objective of the mission and the path the paper calls optimal. Discounted "
+             "gap: the oracle's optimal γ-discounted return from the start minus the greedy episode's (a loop "
+             "flown round to the step cap): the objective the agent optimises. Both from `summary.json`'s `gaps` "
+             "(or, for runs written before it had them, the same numbers from the run's checkpoint, "
+             "`hopper_rl.evaluate.score_run`). The paper's figures show neither gap: they plot steps per episode "
+             f"and accumulated Qtarget. Behaviour: the last {LAST} training episodes (ε-greedy).", "",
              "| experiment | frames | first success (k/n) | frames to first success | paper | greedy reaches goal | "
              "min-energy optimal | greedy fails by | energy gap | discounted gap | converged episode (greedy) | "
              "episodes | behaviour: success, last 100 | behaviour: median steps (optimum) |",
@@ -92,8 +97,9 @@ def main() -> None:
         for x in s:
             if not x["greedy"]["reached"]:
                 fails[greedy_failure(x)] += 1
-        gaps = [x["greedy"]["energy"] - x["oracle"]["min_energy"] for x in reached]
-        dgaps = [x["oracle"]["discounted_optimum"] - x["greedy"]["discounted_return"] for x in s]
+        both = [run_gaps(d, x) for d, x in rs]
+        gaps = [g["energy"] for g in both if g["energy"] is not None]
+        dgaps = [g["discounted"] for g in both]
         conv = [x["converged_episode"] for x in s if x["converged_episode"] is not None]
         beh = [behaviour(d) for d, _ in rs]
         succ = [b[0] for b in beh if b[0] is not None]
