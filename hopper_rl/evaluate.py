@@ -2,13 +2,14 @@
 
 The network and the environment settings (observation, rewards, off-map rule, step cap) come
 from the checkpoint. The terrain is the checkpoint's own unless the command line overrides any
-``terrain`` key, e.g. ``terrain=B terrain.perturb.percent=3`` to test a pre-trained policy on a
-perturbed map. Prints JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}, "gaps":
-{"energy", "discounted"}}`` (:func:`hopper_rl.train.evaluation.gaps`). With
-stochastic transitions (the checkpoint's ``env.slip``, or ``slip=p`` here) it adds
-``"stochastic"``: the greedy policy's exact success probability, expected energy, steps and return
-under slip, a Monte-Carlo estimate of them (``slip_episodes`` rollouts) and the slip-aware
-optimum's (:func:`hopper_rl.oracle.stochastic.score_policy`).
+``terrain`` key or names an experiment, e.g. ``terrain=B terrain.perturb.percent=3`` or
+``+exp=perturb3pct`` (its terrain only) to test a pre-trained policy on a perturbed map. Prints
+JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}, "gaps": {"energy", "discounted"}}``
+(:func:`hopper_rl.train.evaluation.gaps`). With stochastic transitions (the checkpoint's
+``env.slip``, or ``slip=p`` here) it adds ``"stochastic"``: the greedy policy's exact success
+probability, expected energy, steps and return under slip, a Monte-Carlo estimate of them
+(``slip_episodes`` rollouts) and the slip-aware optimum's
+(:func:`hopper_rl.oracle.stochastic.score_policy`).
 
 A planner checkpoint (``python -m hopper_rl.pretrain``; ``checkpoint=pretrained`` is the committed
 ``checkpoints/pretrained.pt``) plans on the composed terrain, of any size (``terrain=file`` too),
@@ -154,7 +155,8 @@ def run_gaps(run_dir: Path, summary: dict) -> dict:
 def main(cfg: DictConfig) -> None:
     torch.set_num_threads(int(cfg.threads))
     overrides = HydraConfig.get().overrides.task
-    overridden = any(o.lstrip("+~").startswith("terrain") for o in overrides)
+    # an experiment (+exp=perturb2pct) sets the terrain too: it must not be left for the checkpoint's
+    overridden = any(o.lstrip("+~").startswith(("terrain", "exp")) for o in overrides)
     print(json.dumps(evaluate(cfg, overridden)))
 
 

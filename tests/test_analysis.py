@@ -198,7 +198,8 @@ def test_curves_show_the_median_with_interquartile_and_min_max_bands():
     assert median.get_ydata().tolist() == [3.0, 2.0, 3.0, 4.0]  # not the means 4.67, 1.67, 3, 4
     minmax, iqr = ax.collections  # fill_between, in drawing order
     # numpy's linear quartiles: [1, 3, 10] -> 2 and 6.5; [0, 2, 3] -> 1 and 2.5; [3, 3]; [4]
-    want = {"iqr": ([2.0, 1.0, 3.0, 4.0], [6.5, 2.5, 3.0, 4.0]), "minmax": ([1.0, 0.0, 3.0, 4.0], [10.0, 3.0, 3.0, 4.0])}
+    want = {"iqr": ([2.0, 1.0, 3.0, 4.0], [6.5, 2.5, 3.0, 4.0]),
+            "minmax": ([1.0, 0.0, 3.0, 4.0], [10.0, 3.0, 3.0, 4.0])}
     for name, band in (("iqr", iqr), ("minmax", minmax)):
         vertices = band.get_paths()[0].vertices
         lo, hi = want[name]

@@ -167,3 +167,16 @@ def test_warm_start_refuses_the_replay_memory_and_a_missing_checkpoint(source, t
         train(compose_cfg(*TINY, *NO_LEARNING, f"+agent.init={ckpt}", "+agent.init_replay=true"), tmp_path / "b")
     with pytest.raises(HopperError, match="agent.init: checkpoint not found"):
         train_group([_job(tmp_path / "c", *NO_LEARNING, f"+agent.init={tmp_path / 'none.pt'}")])
+
+
+def test_evaluate_cli_takes_an_experiments_terrain(source):
+    # +exp=perturb4pct sets the terrain: the checkpoint (trained on the tiny map) is scored on B + 4 %,
+    # whose min-energy optimum costs 0.55 (0.40 on B), not on its own map
+    from conftest import run_module
+
+    r = run_module("hopper_rl.evaluate", f"checkpoint={source[0] / 'checkpoint.pt'}", "+exp=perturb4pct")
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    plan = solve(prepare(compose_cfg("+exp=perturb4pct")).terrain, Rewards(), GAMMA)
+    assert out["oracle"]["min_energy"] == plan.min_energy.energy == 0.55
+    assert out["gaps"]["discounted"] == pytest.approx(plan.discounted.value - out["greedy"]["episode_return"])
