@@ -29,6 +29,9 @@ rover, on the same or on different maps. The environment's TorchRL ``step`` woul
 TensorDict per frame (about a third of a K = 16 step), so its raw tables are used, as the greedy
 evaluation does.
 
+A warm start (``agent.init=PATH``, per job: a sweep may give each seed its own checkpoint) loads a
+run's network and target into that agent before training (``hopper_rl.agents.warm_start``).
+
 Not supported (a one-line error): Q tables and ``agent=fast``'s extras (learning reward,
 duplicate weights, the stopping rule), several rovers per agent, more than one frame per batch,
 and losses other than l2. Interruption (SIGINT/SIGTERM) stops the group at the end of the current
