@@ -21,6 +21,7 @@ checkpoint=... +exp=perturbKpct`` prints) and writes the tables.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shutil
 import statistics
@@ -105,6 +106,33 @@ def failure(greedy: dict) -> str:
     return f"loop after {len(path) - 1} steps" if path[-1] in path[:-1] else "hazard or cap"
 
 
+def best_replay() -> list[dict]:
+    """The best any position-only policy trained on B could do on each map: B's min-energy route,
+    replayed cell for cell, scored on the perturbed map (hazard if a move on it became one)."""
+    from hydra import compose, initialize_config_dir
+
+    from hopper_rl.oracle import build_model, min_energy_path, path_energy
+    from hopper_rl.oracle.graph import move_between
+    from hopper_rl.terrain import make_terrain
+
+    rows = []
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        route = None
+        for k in (0, *LEVELS):
+            terrain = make_terrain(compose(config_name="config", overrides=[
+                f"+exp={'terrainB' if k == 0 else f'perturb{k}pct'}"]).terrain)
+            model = build_model(terrain)
+            best = min_energy_path(model)
+            route = best.path if k == 0 else route
+            cells = [terrain.index(c) for c in route]
+            hazard = any(bool(model.terminal[s, move_between(model, s, n)]) for s, n in zip(cells[:-2], cells[1:-1],
+                                                                                             strict=True))
+            rows.append({"level": k, "route_energy": None if hazard else path_energy(model, route),
+                         "optimum": best.energy, "optimum_steps": best.steps,
+                         "route_cells_perturbed": sum(c in set(terrain.perturbed) for c in route)})
+    return rows
+
+
 # -- (b) fine-tuned there, against trained there from scratch ----------------------------------------
 def indicators(run_dir: Path) -> dict:
     from experiments.protocol.readings import behaviour
@@ -127,6 +155,46 @@ def ms(values: list, digits: int = 0) -> str:
     sd = statistics.stdev(present) if len(present) > 1 else 0.0
     return (f"{len(present)}/{len(values)}: {statistics.fmean(present):,.{digits}f} ± {sd:,.{digits}f} "
             f"[median {statistics.median(present):,.{digits}f}]")
+
+
+SHORT_FRAMES, SHORT_EPS = 50_000, 0.1  # the second fine-tuning reading: released at ε = 0.1
+
+
+def at_frames(run_dir: Path, frames: int) -> dict:
+    """A run as it stood at ``frames``: first success by then, and the greedy evaluation there."""
+    s = json.loads((run_dir / "summary.json").read_text())
+    first = (s["first_success"] or {}).get("frames")
+    with (run_dir / "evals.csv").open() as f:
+        row = next(r for r in csv.DictReader(f) if int(r["frames"]) == frames)
+    return {"first_success": first if first is not None and first <= frames else None,
+            "reached": bool(int(row["reached"]))}
+
+
+def short_variant(scratch: dict, fine: dict) -> list[str]:
+    lines = ["", f"### Fine-tuned with ε = {SHORT_EPS:g} from the first frame, {SHORT_FRAMES:,} frames", "",
+             f"`python experiments/pretraining/run.py finetune --frames {SHORT_FRAMES} --eps-init {SHORT_EPS:g}`: "
+             "a rover released with its pre-trained network would not start exploring at random again "
+             f"(ε 1 → 0.1 above); here ε stays at {SHORT_EPS:g}. A smaller budget for CPU time; the "
+             f"from-scratch runs read at the same frame ({SHORT_FRAMES:,}: first success by then, and their "
+             "greedy evaluation there).", "",
+             "| map | start | first success by then (frames) | greedy reaches at the end | energy gap | "
+             "discounted gap |",
+             "|---|---|---|---|---|---|"]
+    for k in LEVELS:
+        exp = f"perturb{k}pct"
+        sc = [at_frames(scratch[(exp, s)], SHORT_FRAMES) for s in SEEDS]
+        lines.append(f"| B + {k} % | from scratch | {ms([x['first_success'] for x in sc])} | "
+                     f"{sum(x['reached'] for x in sc)}/{len(sc)} | — | — |")
+        dirs = [fine.get((exp, s)) for s in SEEDS]
+        if not all(dirs):
+            lines.append(f"| B + {k} % | fine-tuned, ε {SHORT_EPS:g} | not run ({sum(map(bool, dirs))} of "
+                         f"{len(dirs)} finished) | | | |")
+            continue
+        ind = [indicators(d) for d in dirs]
+        lines.append(f"| B + {k} % | fine-tuned, ε {SHORT_EPS:g} | {ms([x['first_success'] for x in ind])} | "
+                     f"{sum(x['reached'] for x in ind)}/{len(ind)} | {ms([x['energy_gap'] for x in ind], 2)} | "
+                     f"{ms([x['discounted_gap'] for x in ind], 3)} |")
+    return lines
 
 
 def report(protocol: Path, out: Path, md: Path) -> None:
@@ -164,13 +232,23 @@ def report(protocol: Path, out: Path, md: Path) -> None:
             text += "" if r["energy_gap"] is None else f"; energy gap {r['energy_gap']:.2f}"
             cells.append(text)
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
-    lines += ["", "| map | greedy reaches the goal | same path as on B | energy gap (reached) | discounted gap |",
-              "|---|---|---|---|---|"]
+    lines += ["", "| map | greedy reaches the goal | same path as on B | path crosses a perturbed cell | "
+              "energy gap (reached) | discounted gap |", "|---|---|---|---|---|---|"]
     for k in (0, *LEVELS):
         rs = [x for x in zs if x["level"] == k]
         lines.append(f"| {'B' if k == 0 else f'B + {k} %'} | {sum(x['reached'] for x in rs)}/{len(rs)} | "
-                     f"{sum(x['same_path_as_on_B'] for x in rs)}/{len(rs)} | {ms([x['energy_gap'] for x in rs], 2)} | "
-                     f"{ms([x['discounted_gap'] for x in rs], 3)} |")
+                     f"{sum(x['same_path_as_on_B'] for x in rs)}/{len(rs)} | "
+                     f"{sum(x['path_cells_perturbed'] > 0 for x in rs)}/{len(rs)} | "
+                     f"{ms([x['energy_gap'] for x in rs], 2)} | {ms([x['discounted_gap'] for x in rs], 3)} |")
+    lines += ["", "The best (a) could be, for any `vertices` policy trained on B: B's min-energy route replayed cell "
+              "for cell on each map, against that map's own min-energy optimum (oracle):", "",
+              "| map | B's route: perturbed cells on it | its energy there | the map's optimum (steps) |",
+              "|---|---|---|---|"]
+    for r in best_replay():
+        name = "B" if r["level"] == 0 else f"B + {r['level']} %"
+        energy = "hazard" if r["route_energy"] is None else f"{r['route_energy']:.2f}"
+        opt = f"{r['optimum']:.2f} ({r['optimum_steps']})"
+        lines.append(f"| {name} | {r['route_cells_perturbed']} | {energy} | {opt} |")
     lines += ["", "## (b) Fine-tuned on each map against (c) trained there from scratch", "",
               "Per map, 10 seeds each: 'k/n: mean ± sd [median]' over the seeds that have the value. First "
               "success: frames of *this* training to its first training episode that reached the goal (the "
@@ -197,6 +275,13 @@ def report(protocol: Path, out: Path, md: Path) -> None:
                 f"{ms([x['energy_gap'] for x in ind], 2)} | {ms([x['discounted_gap'] for x in ind], 3)} | "
                 f"{ms([x['episodes'] for x in ind])} | {ms([x['success_last100'] for x in ind], 2)} | "
                 f"{ms([x['median_steps_last100'] for x in ind])} |")
+    short = out / f"finetune_eps{SHORT_EPS:g}_{SHORT_FRAMES}"
+    if short.is_dir():
+        lines += short_variant(runs, runs_of(short))
+    walls = {label: sorted({json.loads((d / "summary.json").read_text())["wall_seconds"] for d in source.values()})
+             for label, source in (("from scratch (protocol sweep, 2 processes)", runs), ("fine-tuned", fine))}
+    lines += ["", "Wall seconds per vectorised group (shared 2-core machine, load 5-9 from other work): "
+              + "; ".join(f"{k}: {', '.join(f'{w:,.0f}' for w in v)}" for k, v in walls.items() if v) + "."]
     out.mkdir(parents=True, exist_ok=True)
     (out / "zero_shot.json").write_text(json.dumps(zs, indent=1) + "\n")
     md.write_text("\n".join(lines) + "\n")
