@@ -244,7 +244,9 @@ def report(protocol: Path, out: Path, md: Path) -> None:
               "for cell on each map, against that map's own min-energy optimum (oracle):", "",
               "| map | B's route: perturbed cells on it | its energy there | the map's optimum (steps) |",
               "|---|---|---|---|"]
-    for r in best_replay():
+    replay = best_replay()
+    excess = [r["route_energy"] - r["optimum"] for r in replay if r["level"] > 0 and r["route_energy"] is not None]
+    for r in replay:
         name = "B" if r["level"] == 0 else f"B + {r['level']} %"
         energy = "hazard" if r["route_energy"] is None else f"{r['route_energy']:.2f}"
         opt = f"{r['optimum']:.2f} ({r['optimum_steps']})"
@@ -259,6 +261,7 @@ def report(protocol: Path, out: Path, md: Path) -> None:
               "final discounted gap | episodes | behaviour: success, last 100 | behaviour: median steps |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     fine = runs_of(out / "finetune") if (out / "finetune").is_dir() else {}
+    totals = {}
     for k in LEVELS:
         exp = f"perturb{k}pct"
         for label, source in (("from scratch", runs), ("fine-tuned from B", fine)):
@@ -268,6 +271,10 @@ def report(protocol: Path, out: Path, md: Path) -> None:
                              + " |" * 7)
                 continue
             ind = [indicators(d) for d in dirs]
+            t = totals.setdefault(label, {"first": 0, "reached": 0, "n": 0})
+            t["first"] += sum(x["first_success"] is not None for x in ind)
+            t["reached"] += sum(x["reached"] for x in ind)
+            t["n"] += len(ind)
             lines.append(
                 f"| B + {k} % | {label} | {ms([x['first_success'] for x in ind])} | "
                 f"{ms([x['converged'] for x in ind])} | "
@@ -275,6 +282,22 @@ def report(protocol: Path, out: Path, md: Path) -> None:
                 f"{ms([x['energy_gap'] for x in ind], 2)} | {ms([x['discounted_gap'] for x in ind], 3)} | "
                 f"{ms([x['episodes'] for x in ind])} | {ms([x['success_last100'] for x in ind], 2)} | "
                 f"{ms([x['median_steps_last100'] for x in ind])} |")
+    if len(totals) == 2:
+        pert = [x for x in zs if x["level"] > 0]
+        lines[lines.index("## (a) Trained on B, evaluated on each map without training"):0] = [
+            "## Findings", "",
+            f"- (a) Without training, {sum(x['reached'] for x in pert)} of {len(pert)} greedy paths (10 seeds x 4 "
+            f"maps) reach the target, and {sum(x['same_path_as_on_B'] for x in pert)} of {len(pert)} are B's own "
+            "path cell for cell: the networks replay what they learned on B, and on B itself "
+            f"{sum(x['reached'] for x in zs if x['level'] == 0)} of 10 reach it (they loop; VERDICT.md). There is "
+            "no converged route to carry over, so this cannot test whether one survives; even B's exact "
+            f"min-energy route, replayed, would be {min(excess):.2f}-{max(excess):.2f} above the perturbed maps' "
+            f"optima ({len(excess)} of {len(LEVELS)} maps without a hazard on it; table below).",
+            "- (b) Fine-tuned from B's networks against trained from scratch, same seeds and budget: first success in "
+            + " against ".join(f"{t['first']} of {t['n']} runs {label}" for label, t in totals.items())
+            + "; a final greedy path reaching the target in "
+            + " and ".join(f"{t['reached']} of {t['n']} ({label})" for label, t in totals.items())
+            + ". The networks that loop on B start the fine-tuning from a loop.", ""]
     short = out / f"finetune_eps{SHORT_EPS:g}_{SHORT_FRAMES}"
     if short.is_dir():
         lines += short_variant(runs, runs_of(short))
