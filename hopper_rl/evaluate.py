@@ -2,12 +2,14 @@
 
 The network and the environment settings (observation, rewards, off-map rule, step cap) come
 from the checkpoint. The terrain is the checkpoint's own unless the command line overrides any
-``terrain`` key, e.g. ``terrain=B terrain.perturb.percent=3`` to test a pre-trained policy on a
-perturbed map. Prints JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}}``. With
-stochastic transitions (the checkpoint's ``env.slip``, or ``slip=p`` here) it adds
-``"stochastic"``: the greedy policy's exact success probability, expected energy, steps and return
-under slip, a Monte-Carlo estimate of them (``slip_episodes`` rollouts) and the slip-aware
-optimum's (:func:`hopper_rl.oracle.stochastic.score_policy`).
+``terrain`` key or names an experiment, e.g. ``terrain=B terrain.perturb.percent=3`` or
+``+exp=perturb3pct`` (its terrain only) to test a pre-trained policy on a perturbed map. Prints
+JSON: ``{"terrain", "greedy": {...}, "optimal", "oracle": {...}, "gaps": {"energy", "discounted"}}``
+(:func:`hopper_rl.train.evaluation.gaps`). With stochastic transitions (the checkpoint's
+``env.slip``, or ``slip=p`` here) it adds ``"stochastic"``: the greedy policy's exact success
+probability, expected energy, steps and return under slip, a Monte-Carlo estimate of them
+(``slip_episodes`` rollouts) and the slip-aware optimum's
+(:func:`hopper_rl.oracle.stochastic.score_policy`).
 
 A planner checkpoint (``python -m hopper_rl.pretrain``; ``checkpoint=pretrained`` is the committed
 ``checkpoints/pretrained.pt``) plans on the composed terrain, of any size (``terrain=file`` too),
@@ -34,7 +36,7 @@ from hopper_rl.errors import HopperError, exit_on_error
 from hopper_rl.oracle import solve
 from hopper_rl.terrain import make_terrain
 from hopper_rl.train.checkpoint import load_checkpoint, terrain_from_state
-from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
+from hopper_rl.train.evaluation import gaps, greedy_q_table, greedy_rollout
 
 PRETRAINED = Path(__file__).resolve().parent.parent / "checkpoints" / "pretrained.pt"
 
@@ -120,7 +122,8 @@ def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
         "min_energy": plan.min_energy.energy, "min_energy_steps": plan.min_energy.steps,
         "discounted_optimum": plan.discounted.value}
     optimal = bool(oracle and greedy.reached and abs(greedy.energy - oracle["min_energy"]) < 1e-9)
-    out = {"terrain": terrain.name, "greedy": greedy.to_json(), "optimal": optimal, "oracle": oracle}
+    out = {"terrain": terrain.name, "greedy": greedy.to_json(), "optimal": optimal, "oracle": oracle,
+           "gaps": None if oracle is None else gaps(greedy, oracle["min_energy"], oracle["discounted_optimum"])}
     slip = trained.env.get("slip", 0.0) if cfg.get("slip") is None else cfg.slip
     if float(slip) != 0.0:  # Eq. 3: the greedy policy scored under slip, exactly and by Monte-Carlo
         from hopper_rl.oracle import build_model
@@ -133,12 +136,27 @@ def evaluate(cfg: DictConfig, terrain_overridden: bool) -> dict:
     return out
 
 
+def score_run(run_dir: Path) -> dict:
+    """What ``python -m hopper_rl.evaluate checkpoint=RUN_DIR/checkpoint.pt`` prints: the run's final
+    network rolled out on its own terrain and scored against the oracle."""
+    cfg = OmegaConf.create({"checkpoint": str(Path(run_dir) / "checkpoint.pt"), "slip": None, "seed": 0})
+    return evaluate(cfg, terrain_overridden=False)
+
+
+def run_gaps(run_dir: Path, summary: dict) -> dict:
+    """Both gaps to the oracle of a run's final greedy path: its summary's, or, for a run written
+    before summaries carried them, the same numbers from its checkpoint (:func:`score_run`; the
+    summary's greedy path is the checkpoint network's)."""
+    return summary["gaps"] if "gaps" in summary else score_run(run_dir)["gaps"]
+
+
 @hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")
 @exit_on_error
 def main(cfg: DictConfig) -> None:
     torch.set_num_threads(int(cfg.threads))
     overrides = HydraConfig.get().overrides.task
-    overridden = any(o.lstrip("+~").startswith("terrain") for o in overrides)
+    # an experiment (+exp=perturb2pct) sets the terrain too: it must not be left for the checkpoint's
+    overridden = any(o.lstrip("+~").startswith(("terrain", "exp")) for o in overrides)
     print(json.dumps(evaluate(cfg, overridden)))
 
 
