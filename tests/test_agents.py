@@ -309,3 +309,51 @@ def test_training_core_reads_no_private_attribute_of_another_object():
             for i, line in enumerate(path.read_text().splitlines(), 1)
             for m in private.finditer(line.split("#")[0])]
     assert hits == []
+
+
+@pytest.mark.parametrize("stored,updates", [(7, 0), (8, 2)])
+def test_learning_starts_once_the_buffer_holds_learning_starts_transitions(stored, updates):
+    from hopper_rl.train import loop
+
+    # learning_starts=0 is raised to the batch size (8): 7 stored transitions are too few, 8 are enough
+    run = _run("agent.batch_size=8", "agent.updates_per_batch=2")
+    assert run.settings.learning_starts == 8
+    _fill(run, stored)
+    loop.learn(run)
+    assert run.state.progress.updates == updates
+
+
+def test_learn_sums_the_losses_of_its_steps():
+    from hopper_rl.train import loop
+
+    run = _run("agent.batch_size=8", "agent.updates_per_batch=3")
+    _fill(run, 40)
+    seen = []
+    run.parts.loss.register_forward_hook(lambda mod, args, out: seen.append(float(out["loss"].detach())))
+    loop.learn(run)
+    loop.learn(run)
+    assert len(seen) == 6 and len(set(seen)) > 1
+    assert run.state.progress.loss_sum == sum(seen)
+
+
+@pytest.mark.parametrize("dedup", [True, False])
+def test_learn_weights_duplicate_cell_actions_of_each_minibatch(dedup):
+    from hopper_rl.train import loop
+
+    # uniform replay: the only sample weight is the duplicates' 1 / copies of (cell, action)
+    run = _run("replay=uniform", "agent.batch_size=16", "agent.updates_per_batch=2",
+               f"agent.dedup_weights={str(dedup).lower()}")
+    assert run.settings.dedup is dedup
+    _fill(run, 16)  # 16 distinct (cell, action), 16 draws with replacement: duplicates
+    seen = []
+    run.parts.loss.register_forward_pre_hook(lambda mod, args: seen.append(args[0].clone()))
+    loop.learn(run)
+    assert len(seen) == 2
+    for sample in seen:
+        if not dedup:
+            assert "priority_weight" not in sample.keys()
+            continue
+        pairs = [(tuple(c), a) for c, a in zip(sample["cell"].tolist(), sample["action"].tolist(), strict=True)]
+        want = torch.tensor([1.0 / pairs.count(p) for p in pairs])
+        assert torch.equal(sample["priority_weight"], want)
+        assert want.min() < 1.0
