@@ -179,6 +179,18 @@ def test_plain_dqn_loss_equals_torchrl_dqn_loss(name, reduction, weights, reward
         torch.testing.assert_close(p.grad, q.grad, rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.parametrize("name,weights", [("double_dueling", True), ("dqn", False)])
+def test_plain_dqn_loss_on_a_rovers_by_steps_batch_equals_dqn_loss_on_the_flat_batch(name, weights):
+    # a (rovers, steps) batch: the Q values are (4, 4, 4), so only the last dimension is the action's
+    plain, qnet, ref, ref_net, batch = _reference_pair(_agent(name), weights)
+    b2 = batch.clone()
+    b1 = batch.clone().reshape(4, 4)
+    out, expected = plain(b1)["loss"], ref(b2)["loss"]
+    torch.testing.assert_close(out, expected, rtol=1e-6, atol=1e-7)
+    assert b1["td_error"].shape == (4, 4, 1)
+    torch.testing.assert_close(b1["td_error"].reshape(16, 1), b2["td_error"], rtol=1e-6, atol=1e-7)
+
+
 def test_plain_dqn_loss_target_follows_hard_update_and_checkpoint_loads():
     agent = _agent("double_dueling")
     agent.target_update_interval = 2
