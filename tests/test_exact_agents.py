@@ -471,6 +471,22 @@ def test_greedy_rollout_energy_excludes_the_goal_reward_whatever_its_size():
     assert (g.energy, g.discounted_return) == (0.15, pytest.approx(3.0 - 0.15))
 
 
+
+def test_greedy_rollout_energy_is_rounded_to_the_oracles_decimals():
+    from hopper_rl.oracle import build_model, path_energy
+
+    # walk, hop (0.1), roll (0.0123456789): 0.1123456789, rounded to 9 decimals as the oracle rounds
+    terrain = Terrain(LEVELS, (0, 0), (2, 1))
+    rewards = Rewards(roll=-0.0123456789)
+    env = HopperEnv(terrain, rewards=rewards, observation="index")
+    table = QTable(6)
+    with torch.no_grad():
+        for s, a in ((0, RIGHT), (1, RIGHT), (2, DOWN)):
+            table.q[s, a] = 1.0
+    g = greedy_rollout(greedy_q_table(table, env), env, gamma=1.0)
+    assert g.path == [(0, 0), (1, 0), (2, 0), (2, 1)]
+    assert g.energy == 0.112345679 == path_energy(build_model(terrain, rewards), g.path)
+
 # ---------------------------------------------------------------------------------------------
 # Replay memories: keys, kinds, seeds
 # ---------------------------------------------------------------------------------------------
@@ -576,3 +592,53 @@ def test_layers_grow_with_height_levels(levels, k, expected):
 def test_network_refusals(changes, obs_dim, message):
     with pytest.raises(HopperError, match=message):
         make_qnet(_agent("dqn", **changes), obs_dim)
+
+
+def test_network_defaults_of_a_partial_agent_config():
+    from omegaconf import OmegaConf
+    from torchrl.modules.models import DuelingMlpDQNet
+
+    from hopper_rl.agents.networks import PaperDuelingMlpDQNet
+
+    # a caller's config with only the keys make_qnet cannot do without: bias on, no table,
+    # a table starting at 0, the centred (TorchRL) dueling form
+    base = {"dueling": False, "activation": "relu", "hidden": [5]}
+    assert _linears(make_qnet(OmegaConf.create(base), 3)) == [(3, 5, True), (5, 4, True)]
+    table = make_qnet(OmegaConf.create({**base, "table": True}), 1, num_states=6)
+    assert isinstance(table, QTable) and table.q.shape == (6, 4) and (table.q == 0.0).all()
+    duel = make_qnet(OmegaConf.create({**base, "dueling": True}), 3)
+    assert type(duel) is DuelingMlpDQNet
+    assert type(make_qnet(OmegaConf.create({**base, "dueling": True, "dueling_form": "paper"}), 3)) \
+        is PaperDuelingMlpDQNet
+
+
+@pytest.mark.parametrize("form", ["mean", "paper"])
+def test_three_layer_dueling_network_structure(form):
+    # features 3 -> 5 -> 6 -> 7 (all activated), value 7 -> 1, advantage 7 -> 4
+    duel = make_qnet(_agent("dueling", hidden=[5, 6, 7], dueling_form=form), 3)
+    assert _linears(duel.features) == [(3, 5, True), (5, 6, True), (6, 7, True)]
+    assert _linears(duel.value) == [(7, 1, True)] and _linears(duel.advantage) == [(7, 4, True)]
+    assert duel(torch.zeros(2, 3)).shape == (2, 4)
+
+
+def test_network_activations_and_width_one_layers():
+    for name, cls in (("relu", "ReLU"), ("elu", "ELU"), ("tanh", "Tanh")):
+        acts = [type(m).__name__ for m in make_qnet(_agent("dqn", activation=name), 8).modules()
+                if isinstance(m, (torch.nn.ReLU, torch.nn.Tanh, torch.nn.ELU))]
+        assert acts == [cls, cls], name
+    # a layer of one unit is a positive size
+    assert _linears(make_qnet(_agent("dqn", hidden=[1]), 8)) == [(8, 1, True), (1, 4, True)]
+    duel = make_qnet(_agent("dueling", hidden=[1]), 8)
+    assert _linears(duel.features) == [(8, 1, True)] and _linears(duel.value) == [(1, 1, True)]
+
+
+def test_network_layers_grow_with_the_maps_height_levels():
+    # 5 levels, one layer per 2: ceil(5 / 2) = 3 hidden layers of agent.hidden[0] = 7 units
+    net = make_qnet(_agent("dqn", hidden=[7], layers_per_levels=2), 8, height_levels=5)
+    assert _linears(net) == [(8, 7, True), (7, 7, True), (7, 7, True), (7, 4, True)]
+
+
+@pytest.mark.parametrize("obs_dim,num_states", [(8, 36), (1, None), (1, 0)])
+def test_q_table_needs_the_index_observation_and_the_number_of_states(obs_dim, num_states):
+    with pytest.raises(HopperError, match=r"^agent.table needs env.observation=index$"):
+        make_qnet(_agent("fast"), obs_dim, num_states=num_states)
