@@ -52,7 +52,7 @@ def main() -> int:
     ap.add_argument("--equivalent", type=Path, help="names of mutants judged equivalent (one per line)")
     ap.add_argument("--survivors", type=Path, help="write the diffs of surviving mutants here")
     ap.add_argument("--recheck", type=Path, action="append", default=[],
-                    help="JSON {mutant: 'killed'|'survived'} from re-running survivors against newer tests")
+                    help="JSON {mutant: 'killed'|'timeout'|'survived'} from benchmarks/mutation_recheck.py")
     args = ap.parse_args()
     status = results(args.mutmut)
     equivalent: set[str] = set()
@@ -68,7 +68,9 @@ def main() -> int:
         c: Counter = Counter()
         for n in names:
             s = status[n]
-            if s in ("survived", "no tests") and rechecked.get(n) == "killed":
+            # a kill by the in-process harness (a re-check against newer tests, or its first pass
+            # over mutants mutmut had not reached) counts; its "survived" decides nothing
+            if s in ("survived", "no tests", "not checked") and rechecked.get(n) in ("killed", "timeout"):
                 s = "killed (re-check)"
             if s == "survived" and n in equivalent:
                 s = "equivalent"

@@ -259,7 +259,7 @@ def test_priorities_after_a_learning_step_are_abs_td_error_plus_eps_to_alpha(pla
 
 @pytest.mark.parametrize("frames,horizon,expected", [
     (0, None, 0.4), (500, None, 0.7), (1000, None, 1.0), (3000, None, 1.0),
-    (100, 200, 0.7), (50, 200, 0.55), (400, 200, 1.0),
+    (100, 200, 0.7), (50, 200, 0.55), (400, 200, 1.0), (0, 1, 0.4), (1, 1, 1.0),  # a one-frame horizon
 ])
 def test_beta_annealing_start_middle_end(frames, horizon, expected):
     cfg = compose_cfg("replay=prioritized", f"replay.beta_anneal_frames={'null' if horizon is None else horizon}")

@@ -107,3 +107,37 @@ def test_unreachable_plan_json():
     js = plan.to_json()
     assert js["reachable"] is False and js["min_energy"] is None
     assert js["discounted"] == {"value": 0.0, "reaches_goal": False, "path": None}
+
+
+def test_path_energy_scales_each_move_as_the_planner_does():
+    from hopper_rl.oracle import min_energy_path
+
+    # walk right (factor (1 + 3) / 2, cost 0), hop onto (2, 0) ((3 + 2) / 2 * 0.1 = 0.25), roll into
+    # the goal ((2 + 1) / 2 * 0.05 = 0.075): 0.325, the planner's own total on the same (only) path
+    scale = np.array([[1.0, 3.0, 2.0], [1.0, 1.0, 1.0]])
+    model = build_model(Terrain(LEVELS, (0, 0), (2, 1), cost_scale=scale))
+    path = [(0, 0), (1, 0), (2, 0), (2, 1)]
+    assert path_energy(model, path) == 0.325
+    best = min_energy_path(model)
+    assert best.path == path and best.energy == 0.325
+
+
+def test_path_energy_is_rounded_to_9_decimals_like_the_planner():
+    from hopper_rl.oracle import min_energy_path
+
+    # hop 0.1 + roll 0.0123456789 = 0.1123456789, rounded to 9 decimals by both
+    model = build_model(Terrain(LEVELS, (0, 0), (2, 1)), Rewards(roll=-0.0123456789))
+    assert path_energy(model, [(0, 0), (1, 0), (2, 0), (2, 1)]) == 0.112345679
+    assert min_energy_path(model).energy == 0.112345679
+
+
+def test_reachable_states_go_on_past_a_goal_found_first():
+    from hopper_rl.oracle import reachable_states
+
+    # flat 3 x 2 map, goal right of the start: the search meets the goal first (the last neighbour
+    # pushed) and must still reach the other four cells through (0, 1)
+    model = build_model(Terrain(np.zeros((2, 3), dtype=np.int64), (0, 0), (1, 0)))
+    assert reachable_states(model) == {0, 1, 2, 3, 4, 5}
+    # nothing beyond the goal: (2, 0) behind a wall at level 5 is reachable only through the goal
+    walled = build_model(Terrain(np.array([[0, 0, 0], [0, 5, 5]]), (0, 0), (1, 0)))
+    assert reachable_states(walled) == {0, 1, 3}
