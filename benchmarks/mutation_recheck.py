@@ -13,12 +13,12 @@ run by mutmut itself against every test that covers it. Results in benchmarks/re
 ``tests.json`` maps a mutant-name prefix to pytest arguments (the longest matching prefix wins),
 or to a list of such argument lists: stages, run in order until one fails (a fast exact test file
 first, so most mutants cost one short collection, not that of every file); the tests are first
-run with no mutant active and must pass. ``--timeout``: a mutant whose tests
-run longer (an endless loop: value iteration's 200 000 sweeps, a Dijkstra that never pops the
-goal) is stopped by SIGALRM inside the test and counted as ``timeout`` (killed, as mutmut counts
-it). ``--sample N --seed S``: only a random N of the names (``random.Random(S).sample``), for a
-run that cannot finish. Each verdict is also appended to ``out.json`` + ``l`` as it comes, so an
-interrupted run keeps what it decided.
+run with no mutant active and must pass. ``--timeout``: a mutant whose tests run longer (an
+endless loop: value iteration's 200 000 sweeps, a Dijkstra that never pops the goal) is stopped by
+SIGALRM inside the test and counted as ``timeout`` (killed, as mutmut counts it).
+``--sample N --seed S``: only a random N of the names (``random.Random(S).sample``), run in that
+random order, for a run that cannot finish (stopped early, it has run a random sample). Each
+verdict is also appended to ``out.json`` + ``l`` as it comes, so an interrupted run keeps what it decided.
 """
 
 from __future__ import annotations
@@ -54,8 +54,8 @@ def main() -> int:
     args = ap.parse_args()
     root, out_file = args.root, os.path.abspath(args.out_file)  # before the chdir into root
     names = [line.strip() for line in open(args.names_file) if line.strip()]
-    if args.sample:
-        names = sorted(random.Random(args.seed).sample(names, min(args.sample, len(names))))
+    if args.sample:  # in random order too, so that a run stopped early has run a random sample
+        names = random.Random(args.seed).sample(names, min(args.sample, len(names)))
     # every value as a list of stages, each a list of pytest arguments
     mapping = {k: v if v and isinstance(v[0], list) else [v] for k, v in json.load(open(args.map_file)).items()}
     os.chdir(root)

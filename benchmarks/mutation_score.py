@@ -9,11 +9,17 @@ counts them per module (or per function, for the modules only partly in scope), 
 
 "Equivalent" mutants cannot be told apart from the original by any test; they are listed by name
 in ``--equivalent FILE`` (one name per line, ``# reason`` after it), decided by reading each diff.
+
+``--previous DIR`` (an earlier run's directory, holding its own ``mutants/``) fills in mutants this
+run did not check with that run's verdict, but only where the mutated function's source text is
+the same in both trees (mutmut names mutants per function, so an unchanged function keeps its
+mutants' names and diffs); ``--previous-recheck`` are that run's re-check results.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import re
 import subprocess
@@ -40,10 +46,32 @@ SCOPE = [
 ]
 
 
-def results(mutmut: str) -> dict[str, str]:
-    out = subprocess.run([mutmut, "results", "--all", "true"], capture_output=True, text=True, check=True).stdout
+def results(mutmut: str, cwd: Path | None = None) -> dict[str, str]:
+    out = subprocess.run([mutmut, "results", "--all", "true"], capture_output=True, text=True, check=True,
+                         cwd=cwd).stdout
     pairs = (line.strip().rsplit(": ", 1) for line in out.splitlines() if ": " in line)
     return {name: status for name, status in pairs}
+
+
+def mutant_sources(root: Path) -> dict[str, str]:
+    """Mutant name -> the source of its mutated function, from the generated ``mutants/`` tree."""
+    out: dict[str, str] = {}
+    for path in (root / "mutants").rglob("*.py"):
+        rel = path.relative_to(root / "mutants").with_suffix("")
+        module = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+        text = path.read_text()
+        lines = text.splitlines()  # once per file (ast.get_source_segment splits it on every call)
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef) and "__mutmut_" in node.name and "orig" not in node.name:
+                out[f"{module}.{node.name}"] = "\n".join(lines[node.lineno - 1:node.end_lineno])
+    return out
+
+
+def apply_rechecks(status: dict[str, str], rechecked: dict[str, str]) -> dict[str, str]:
+    # a kill by the in-process harness (a re-check against newer tests, or its first pass over
+    # mutants mutmut had not reached) counts; its "survived" decides nothing
+    return {n: "killed (re-check)" if s in ("survived", "no tests", "not checked")
+            and rechecked.get(n) in ("killed", "timeout") else s for n, s in status.items()}
 
 
 def main() -> int:
@@ -53,14 +81,29 @@ def main() -> int:
     ap.add_argument("--survivors", type=Path, help="write the diffs of surviving mutants here")
     ap.add_argument("--recheck", type=Path, action="append", default=[],
                     help="JSON {mutant: 'killed'|'timeout'|'survived'} from benchmarks/mutation_recheck.py")
+    ap.add_argument("--previous", type=Path, help="an earlier run's directory (with mutants/) for unchecked mutants")
+    ap.add_argument("--previous-recheck", type=Path, action="append", default=[],
+                    help="the earlier run's re-check JSON files")
     args = ap.parse_args()
-    status = results(args.mutmut)
-    equivalent: set[str] = set()
-    if args.equivalent and args.equivalent.exists():
-        equivalent = {line.split("#")[0].strip() for line in args.equivalent.read_text().splitlines()} - {""}
     rechecked: dict[str, str] = {}
     for f in args.recheck:
         rechecked.update(json.loads(f.read_text()))
+    status = apply_rechecks(results(args.mutmut), rechecked)
+    earlier: set[str] = set()
+    if args.previous:
+        old_recheck: dict[str, str] = {}
+        for f in args.previous_recheck:
+            old_recheck.update(json.loads(f.read_text()))
+        old = apply_rechecks(results(args.mutmut, cwd=args.previous), old_recheck)
+        here, there = mutant_sources(Path(".")), mutant_sources(args.previous)
+        for n, s in status.items():
+            if s == "not checked" and old.get(n, "not checked") != "not checked" and n in here \
+                    and here[n] == there.get(n):
+                status[n] = old[n]
+                earlier.add(n)
+    equivalent: set[str] = set()
+    if args.equivalent and args.equivalent.exists():
+        equivalent = {line.split("#")[0].strip() for line in args.equivalent.read_text().splitlines()} - {""}
     rows, total = [], Counter()
     survivors: list[str] = []
     for label, pattern in SCOPE:
@@ -68,27 +111,24 @@ def main() -> int:
         c: Counter = Counter()
         for n in names:
             s = status[n]
-            # a kill by the in-process harness (a re-check against newer tests, or its first pass
-            # over mutants mutmut had not reached) counts; its "survived" decides nothing
-            if s in ("survived", "no tests", "not checked") and rechecked.get(n) in ("killed", "timeout"):
-                s = "killed (re-check)"
+            c["earlier run"] += n in earlier
             if s == "survived" and n in equivalent:
                 s = "equivalent"
             c[s] += 1
             if s in ("survived", "no tests"):
                 survivors.append(n)
-        ran = sum(v for k, v in c.items() if k != "not checked")
+        ran = sum(v for k, v in c.items() if k not in ("not checked", "earlier run"))
         rows.append((label, len(names), ran, c))
         total.update(c)
-    print("| module | mutants | run | killed | killed (re-check) | survived | equivalent | no tests | timeout "
-          "| score |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| module | mutants | run | of which earlier run | killed | killed (re-check) | survived | equivalent "
+          "| no tests | timeout | score |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for label, n, ran, c in [*rows, ("**all**", sum(r[1] for r in rows), sum(r[2] for r in rows), total)]:
         killed = c["killed"] + c["killed (re-check)"] + c["timeout"]
         denom = ran - c["equivalent"]
         score = f"{100 * killed / denom:.1f} %" if denom else "-"
-        print(f"| {label} | {n} | {ran} | {c['killed']} | {c['killed (re-check)']} | {c['survived']} "
-              f"| {c['equivalent']} | {c['no tests']} | {c['timeout']} | {score} |")
+        print(f"| {label} | {n} | {ran} | {c['earlier run']} | {c['killed']} | {c['killed (re-check)']} "
+              f"| {c['survived']} | {c['equivalent']} | {c['no tests']} | {c['timeout']} | {score} |")
     print("\nscore = (killed + killed on re-check + timeout) / (run - equivalent); 'no tests' counts as not killed.")
     if args.survivors:
         with args.survivors.open("w") as f:
