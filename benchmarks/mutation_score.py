@@ -68,10 +68,19 @@ def mutant_sources(root: Path) -> dict[str, str]:
 
 
 def apply_rechecks(status: dict[str, str], rechecked: dict[str, str]) -> dict[str, str]:
-    # a kill by the in-process harness (a re-check against newer tests, or its first pass over
-    # mutants mutmut had not reached) counts; its "survived" decides nothing
-    return {n: "killed (re-check)" if s in ("survived", "no tests", "not checked")
-            and rechecked.get(n) in ("killed", "timeout") else s for n, s in status.items()}
+    """A kill by the in-process harness (a re-check against newer tests, or its pass over mutants
+    mutmut had not reached) counts as a kill. Its "survived" counts as survived only for a mutant
+    mutmut never ran (conservative: the harness runs a subset of the tests mutmut would, so mutmut
+    could only kill more); for one mutmut ran, mutmut's verdict stands."""
+    out = {}
+    for n, s in status.items():
+        r = rechecked.get(n)
+        if s in ("survived", "no tests", "not checked") and r in ("killed", "timeout"):
+            s = "killed (re-check)"
+        elif s == "not checked" and r == "survived":
+            s = "survived"
+        out[n] = s
+    return out
 
 
 def main() -> int:

@@ -141,3 +141,15 @@ def test_reachable_states_go_on_past_a_goal_found_first():
     # nothing beyond the goal: (2, 0) behind a wall at level 5 is reachable only through the goal
     walled = build_model(Terrain(np.array([[0, 0, 0], [0, 5, 5]]), (0, 0), (1, 0)))
     assert reachable_states(walled) == {0, 1, 3}
+
+
+@pytest.mark.parametrize("off_map", ["blocked", "hazard"])
+def test_oracle_model_equals_the_transition_table_with_its_dtypes(off_map):
+    # the oracle builds its model cell by cell from move(); it must be the vectorised table exactly,
+    # dtypes included (the stochastic oracle negates terminal and reached_goal with ~)
+    t = Terrain(LEVELS, (0, 0), (2, 1))
+    model, table = build_model(t, Rewards(), off_map), transition_table(LEVELS, (2, 1), Rewards(), off_map)
+    for name in ("next_state", "reward", "terminal", "reached_goal", "kind"):
+        got, want = getattr(model, name), getattr(table, name)
+        assert got.dtype == want.dtype and got.shape == (6, 4) and np.array_equal(got, want), name
+    assert table.terminal.dtype == bool and table.reached_goal.dtype == bool and table.kind.dtype == np.int64
