@@ -642,3 +642,20 @@ def test_network_layers_grow_with_the_maps_height_levels():
 def test_q_table_needs_the_index_observation_and_the_number_of_states(obs_dim, num_states):
     with pytest.raises(HopperError, match=r"^agent.table needs env.observation=index$"):
         make_qnet(_agent("fast"), obs_dim, num_states=num_states)
+
+
+@pytest.mark.parametrize("sampling", ["independent", "segments"])
+def test_replay_reads_priorities_from_the_td_error_key(sampling):
+    # what the loop does after a step: update_tensordict_priority reads "td_error" at "index";
+    # weights (p_i / p_min)^-β with p = (priority + eps)^alpha, β = 0.4 at the start
+    cfg = compose_cfg("replay=prioritized", f"replay.sampling={sampling}").replay
+    rb = make_replay(cfg, batch_size=8, seed=0)
+    rb.extend(TensorDict({"observation": torch.zeros(4, 1)}, batch_size=[4]))
+    rb.update_tensordict_priority(TensorDict({"index": torch.arange(4), "td_error": torch.tensor([1.0, 2.0, 4.0, 8.0])},
+                                             batch_size=[4]))
+    alpha, eps, beta = float(cfg.alpha), float(cfg.eps), float(cfg.beta)
+    p = [(v + eps) ** alpha for v in (1.0, 2.0, 4.0, 8.0)]
+    weights = _weights_by_index(rb)
+    assert sorted(weights) == [0, 1, 2, 3]
+    for i, w in weights.items():
+        assert w == pytest.approx((p[i] / min(p)) ** -beta, rel=1e-5), i
