@@ -153,3 +153,4 @@ def test_oracle_model_equals_the_transition_table_with_its_dtypes(off_map):
         got, want = getattr(model, name), getattr(table, name)
         assert got.dtype == want.dtype and got.shape == (6, 4) and np.array_equal(got, want), name
     assert table.terminal.dtype == bool and table.reached_goal.dtype == bool and table.kind.dtype == np.int64
+    assert (model.terrain, model.rewards, model.off_map, model.cost_scale) == (t, Rewards(), off_map, None)
