@@ -659,3 +659,18 @@ def test_replay_reads_priorities_from_the_td_error_key(sampling):
     assert sorted(weights) == [0, 1, 2, 3]
     for i, w in weights.items():
         assert w == pytest.approx((p[i] / min(p)) ** -beta, rel=1e-5), i
+
+
+def test_plain_loss_target_net_is_frozen_and_gets_no_gradient():
+    agent = _agent("double_dueling")
+    qnet = make_qnet(agent, 3)
+    loss, _ = make_loss(agent, make_actor(qnet, SPEC), qnet)
+    target = loss.nets.target
+    assert target is not qnet and not any(p.requires_grad for p in target.parameters())
+    batch = TensorDict({"observation": torch.randn(4, 3), "action": torch.tensor([0, 1, 2, 3]),
+                        "next": {"observation": torch.randn(4, 3), "reward": torch.ones(4, 1),
+                                 "terminated": torch.zeros(4, 1, dtype=torch.bool),
+                                 "done": torch.zeros(4, 1, dtype=torch.bool)}}, batch_size=[4])
+    loss(batch)["loss"].backward()
+    assert all(p.grad is None for p in target.parameters())
+    assert all(p.grad is not None for p in qnet.parameters())
