@@ -661,7 +661,7 @@ def test_replay_reads_priorities_from_the_td_error_key(sampling):
         assert w == pytest.approx((p[i] / min(p)) ** -beta, rel=1e-5), i
 
 
-def test_plain_loss_target_net_is_frozen_and_gets_no_gradient():
+def test_target_nets_are_frozen_and_get_no_gradient():
     agent = _agent("double_dueling")
     qnet = make_qnet(agent, 3)
     loss, _ = make_loss(agent, make_actor(qnet, SPEC), qnet)
@@ -674,3 +674,6 @@ def test_plain_loss_target_net_is_frozen_and_gets_no_gradient():
     loss(batch)["loss"].backward()
     assert all(p.grad is None for p in target.parameters())
     assert all(p.grad is not None for p in qnet.parameters())
+    # the Qtarget scorer's copy too
+    scorer = TargetValues(loss, qnet, 0.9)
+    assert scorer.target is not qnet and not any(p.requires_grad for p in scorer.target.parameters())

@@ -154,3 +154,15 @@ def test_oracle_model_equals_the_transition_table_with_its_dtypes(off_map):
         assert got.dtype == want.dtype and got.shape == (6, 4) and np.array_equal(got, want), name
     assert table.terminal.dtype == bool and table.reached_goal.dtype == bool and table.kind.dtype == np.int64
     assert (model.terrain, model.rewards, model.off_map, model.cost_scale) == (t, Rewards(), off_map, None)
+
+
+def test_value_iteration_refuses_what_did_not_converge():
+    from hopper_rl.oracle import value_iteration
+
+    # γ = 1, a walk costs 1e-9 and the goal lies behind a hazard (5 levels up): the values sink by
+    # 1e-9 a sweep towards the hazard's -5, far more than the default 200 000 sweeps away
+    model = build_model(Terrain(np.array([[0, 0, 5, 0]]), (0, 0), (3, 0)), Rewards(walk=-1e-9))
+    with pytest.raises(HopperError, match=r"^value iteration did not converge in 200000 iterations \(γ=1.0\)$"):
+        value_iteration(model, 1.0)
+    with pytest.raises(HopperError, match=r"^value iteration did not converge in 7 iterations \(γ=1.0\)$"):
+        value_iteration(model, 1.0, max_iterations=7)
