@@ -677,3 +677,14 @@ def test_target_nets_are_frozen_and_get_no_gradient():
     # the Qtarget scorer's copy too
     scorer = TargetValues(loss, qnet, 0.9)
     assert scorer.target is not qnet and not any(p.requires_grad for p in scorer.target.parameters())
+
+
+def test_prioritized_replay_without_a_sampling_key_samples_independently():
+    from omegaconf import OmegaConf
+    from torchrl.data import TensorDictPrioritizedReplayBuffer
+
+    # a caller's replay config from before replay.sampling existed: TorchRL's independent draws
+    cfg = OmegaConf.create({"kind": "prioritized", "size": 100, "alpha": 0.6, "beta": 0.4, "eps": 1e-6})
+    rb = make_replay(cfg, batch_size=8)
+    assert type(rb) is TensorDictPrioritizedReplayBuffer and is_prioritized(rb)
+    assert rb.storage.max_size == 100
