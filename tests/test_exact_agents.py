@@ -688,3 +688,24 @@ def test_prioritized_replay_without_a_sampling_key_samples_independently():
     rb = make_replay(cfg, batch_size=8)
     assert type(rb) is TensorDictPrioritizedReplayBuffer and is_prioritized(rb)
     assert rb.storage.max_size == 100
+
+
+def test_loss_reduction_defaults_to_the_mean():
+    from omegaconf import OmegaConf
+
+    # an agent config without loss_reduction: the mean over the minibatch, as TorchRL's default
+    agent = OmegaConf.to_container(_agent("dqn"))
+    agent.pop("loss_reduction", None)
+    agent = OmegaConf.create(agent)
+    torch.manual_seed(0)
+    qnet = make_qnet(agent, 3)
+    loss, _ = make_loss(agent, make_actor(qnet, SPEC), qnet)
+    assert loss.reduction == "mean"
+    batch = TensorDict({"observation": torch.randn(4, 3), "action": torch.tensor([0, 1, 2, 3]),
+                        "next": {"observation": torch.randn(4, 3), "reward": torch.ones(4, 1),
+                                 "terminated": torch.ones(4, 1, dtype=torch.bool),
+                                 "done": torch.ones(4, 1, dtype=torch.bool)}}, batch_size=[4])
+    with torch.no_grad():  # every row terminal: y = r = 1, so the loss is mean((Q(s, a) - 1)^2) (l2)
+        q = qnet(batch["observation"]).gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1)
+    assert str(agent.loss) == "l2"
+    torch.testing.assert_close(loss(batch)["loss"], ((q - 1.0) ** 2).mean())
