@@ -166,3 +166,15 @@ def test_value_iteration_refuses_what_did_not_converge():
         value_iteration(model, 1.0)
     with pytest.raises(HopperError, match=r"^value iteration did not converge in 7 iterations \(γ=1.0\)$"):
         value_iteration(model, 1.0, max_iterations=7)
+
+
+def test_value_iteration_sweeps_at_most_max_iterations():
+    from hopper_rl.oracle import value_iteration
+
+    model = build_model(Terrain(LEVELS, (0, 0), (2, 1)))
+    n = value_iteration(model, 0.9).iterations
+    assert n > 2
+    exact = value_iteration(model, 0.9, max_iterations=n)  # the sweep that converges is the last allowed
+    assert (exact.iterations, exact.value) == (n, pytest.approx(-0.09 + 0.81 * 9.95))
+    with pytest.raises(HopperError, match=rf"^value iteration did not converge in {n - 1} iterations \(γ=0.9\)$"):
+        value_iteration(model, 0.9, max_iterations=n - 1)
