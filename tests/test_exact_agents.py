@@ -514,16 +514,20 @@ def test_replay_kinds_and_refusals():
         make_replay(bad, batch_size=8)
 
 
-@pytest.mark.parametrize("kind", ["uniform", "prioritized"])
+@pytest.mark.parametrize("kind", ["uniform", "prioritized", "segments"])
 def test_replay_seed_makes_sampling_reproducible(kind):
+    overrides = ["replay=prioritized", "replay.sampling=segments"] if kind == "segments" else [f"replay={kind}"]
+
     def draws(seed: int) -> list[int]:
-        rb = make_replay(compose_cfg(f"replay={kind}").replay, batch_size=16, seed=seed)
+        rb = make_replay(compose_cfg(*overrides).replay, batch_size=16, seed=seed)
         rb.extend(TensorDict({"observation": torch.arange(50.0).unsqueeze(-1)}, batch_size=[50]))
-        return rb.sample()["observation"].squeeze(-1).long().tolist()
+        sample = rb.sample()  # the memory's own batch size
+        assert sample.batch_size == (16,)
+        return sample["observation"].squeeze(-1).long().tolist()
 
     assert draws(3) == draws(3)
     assert draws(3) != draws(4)
-    rb = make_replay(compose_cfg(f"replay={kind}").replay, batch_size=16, seed=3)
+    rb = make_replay(compose_cfg(*overrides).replay, batch_size=16, seed=3)
     assert rb.storage.max_size == 20000  # replay.size (Table 2's memory)
 
 
@@ -690,17 +694,20 @@ def test_prioritized_replay_without_a_sampling_key_samples_independently():
     assert rb.storage.max_size == 100
 
 
-def test_loss_reduction_defaults_to_the_mean():
+@pytest.mark.parametrize("reduction", [None, "mean", "sum"])
+def test_loss_reduction_defaults_to_the_mean(reduction):
     from omegaconf import OmegaConf
 
-    # an agent config without loss_reduction: the mean over the minibatch, as TorchRL's default
+    # an agent config without loss_reduction (None): the mean over the minibatch, TorchRL's default
     agent = OmegaConf.to_container(_agent("dqn"))
     agent.pop("loss_reduction", None)
+    if reduction is not None:
+        agent["loss_reduction"] = reduction
     agent = OmegaConf.create(agent)
     torch.manual_seed(0)
     qnet = make_qnet(agent, 3)
     loss, _ = make_loss(agent, make_actor(qnet, SPEC), qnet)
-    assert loss.reduction == "mean"
+    assert loss.reduction == (reduction or "mean")
     batch = TensorDict({"observation": torch.randn(4, 3), "action": torch.tensor([0, 1, 2, 3]),
                         "next": {"observation": torch.randn(4, 3), "reward": torch.ones(4, 1),
                                  "terminated": torch.ones(4, 1, dtype=torch.bool),
@@ -708,4 +715,5 @@ def test_loss_reduction_defaults_to_the_mean():
     with torch.no_grad():  # every row terminal: y = r = 1, so the loss is mean((Q(s, a) - 1)^2) (l2)
         q = qnet(batch["observation"]).gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1)
     assert str(agent.loss) == "l2"
-    torch.testing.assert_close(loss(batch)["loss"], ((q - 1.0) ** 2).mean())
+    want = ((q - 1.0) ** 2).sum() if reduction == "sum" else ((q - 1.0) ** 2).mean()
+    torch.testing.assert_close(loss(batch)["loss"], want)
