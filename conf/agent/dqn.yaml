@@ -21,6 +21,8 @@ eps_end: 0.1              # ... to this ...
 eps_anneal_steps: 3600    # ... over this many learning steps (0.9 / 0.00025, §4.2.1)
 target_update_interval: 300   # copy the evaluation net into the target net every N learning steps
 learning_starts: 200      # frames collected before the first learning step
+learn_every: 1            # learning steps only on every n-th frame after learning_starts (the DQN tutorial: 5)
+eps_anneal_per: update    # update: ε steps once per learning step (eps_anneal_steps counts updates) | frame: once per frame after learning_starts
 updates_per_batch: 1      # learning steps per collected batch (batch = env.num_envs frames)
 # The reward the agent learns from; null: the environment's reward (the paper). Metrics, the
 # greedy path's score and the oracle always use the environment's reward (env.reward).

@@ -25,6 +25,8 @@ import torch
 from torchrl.data.replay_buffers.samplers import MinSegmentTreeFp32, PrioritizedSampler, SumSegmentTreeFp32
 from torchrl.data.replay_buffers.storages import Storage
 
+from hopper_rl.agents.batched import BatchedPrioritizedSampler
+
 SAMPLINGS = ("independent", "segments")
 
 
@@ -120,3 +122,17 @@ class SegmentPrioritizedSampler(PrioritizedSampler):
 
     def loads(self, path: Any) -> None:
         raise NotImplementedError("SegmentPrioritizedSampler is restored with load_state_dict(), not loads()")
+
+
+class BatchedSegmentSampler(BatchedPrioritizedSampler):
+    """:class:`~hopper_rl.agents.batched.BatchedPrioritizedSampler` (K agents' memories, the
+    vectorised engine's) with Eq. 17's draw: agent k's ``i``-th of ``B`` draws lies in the ``i``-th
+    of ``B`` equal segments of its own total priority, ``(i + u_ki) / B`` of it for ``u_ki`` in
+    [0, 1). Everything else (priorities, new entries at the largest priority seen, importance
+    weights, state dict) is the parent's, so only the draw differs from ``sampling=independent``;
+    for the same uniforms it picks the indices :class:`SegmentPrioritizedSampler` picks."""
+
+    def sample_from_uniform(self, uniform: torch.Tensor, size: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        b = uniform.shape[-1]
+        segment = torch.arange(b, dtype=torch.float64)
+        return super().sample_from_uniform((segment + uniform.to(torch.float64)) / b, size)

@@ -31,6 +31,7 @@ ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
 LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
+EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.loop.Settings and train.vectorized
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
@@ -74,6 +75,10 @@ def validate(cfg: DictConfig) -> None:
         (_integer(cfg, "agent.eps_anneal_steps") >= 1, "agent.eps_anneal_steps must be >= 1"),
         (_integer(cfg, "agent.updates_per_batch") >= 0, "agent.updates_per_batch must be >= 0"),
         (_integer(cfg, "agent.learning_starts") >= 0, "agent.learning_starts must be >= 0"),
+        (_get(cfg, "agent.learn_every") is None or _integer(cfg, "agent.learn_every") >= 1,
+         f"agent.learn_every must be >= 1, got {_get(cfg, 'agent.learn_every')}"),
+        (_get(cfg, "agent.eps_anneal_per") in (None, *EPS_ANNEAL_PER),
+         f"agent.eps_anneal_per must be one of {EPS_ANNEAL_PER}, got {_get(cfg, 'agent.eps_anneal_per')!r}"),
         (_integer(cfg, "agent.target_update_interval") >= 1, "agent.target_update_interval must be >= 1"),
         (0 < gamma <= 1, f"agent.gamma must be in (0, 1], got {gamma}"),
         (lr > 0, f"agent.lr must be positive, got {lr}"),

@@ -136,6 +136,8 @@ class Settings:
     eval_every: int
     ckpt_every: int
     learning_starts: int
+    learn_every: int  # agent.learn_every: learning steps only on frames that are multiples of it
+    eps_per_frame: bool  # agent.eps_anneal_per=frame: ε stepped per frame once learning started
     updates_per_batch: int
     target_interval: int
     dedup: bool
@@ -151,7 +153,8 @@ class Settings:
         a = cfg.agent
         tol = cfg.eval.get("value_tol")
         return cls(int(cfg.collector.total_frames), int(cfg.eval.every_frames), int(cfg.checkpoint.every_frames),
-                   max(int(a.learning_starts), int(a.batch_size)), int(a.updates_per_batch),
+                   max(int(a.learning_starts), int(a.batch_size)), int(a.get("learn_every", 1)),
+                   str(a.get("eps_anneal_per", "update")) == "frame", int(a.updates_per_batch),
                    int(a.target_update_interval), bool(a.get("dedup_weights", False)), int(cfg.eval.stop_when_stable),
                    None if tol is None else float(tol), str(cfg.eval.get("stop_rule", "stable")),
                    None if cfg.eval.get("max_steps") is None else int(cfg.eval.max_steps),
@@ -196,12 +199,22 @@ class Run:
 
 
 # -- the algorithm ----------------------------------------------------------------------------------
-def learn(run: Run) -> None:
+def learn(run: Run, new_frames: int = 1) -> None:
     """``agent.updates_per_batch`` learning steps: sample, DQN loss, RMSprop (or the agent's
-    optimiser), PER priorities |TD error| (Eq. 16), target copy every K steps, ε annealed."""
+    optimiser), PER priorities |TD error| (Eq. 16), target copy every K steps, ε annealed.
+
+    Cadence (``agent.learn_every`` = n): once the memory holds ``learning_starts`` transitions,
+    only batches that reach a multiple of n frames learn (one rover: frames n, 2n, ...; n = 1
+    every batch). ε steps once per learning step (EGreedyModule's schedule, ``eps_anneal_steps``
+    counts updates), or with ``agent.eps_anneal_per=frame`` once per frame collected from then on,
+    so the schedule stays the same in frames whatever the cadence."""
     parts, s, p = run.parts, run.settings, run.state.progress
     if len(parts.buffer) < s.learning_starts:
         return
+    if s.eps_per_frame:
+        parts.explore.step(new_frames)
+    if p.frames // s.learn_every == (p.frames - new_frames) // s.learn_every:
+        return  # no multiple of learn_every in this batch's frames
     if parts.prioritized:
         anneal_beta(parts.buffer, s.beta, p.frames, s.total_frames)
     for _ in range(s.updates_per_batch):
@@ -217,7 +230,8 @@ def learn(run: Run) -> None:
             sample.set("td_error", sample.get("td_error").sqrt())
             parts.buffer.update_tensordict_priority(sample)
         parts.target_updater.step()
-        parts.explore.step()
+        if not s.eps_per_frame:
+            parts.explore.step()
         p.updates += 1
         if p.updates % s.target_interval == 0:  # HardUpdate copied on this call
             parts.target_values.sync()
@@ -243,7 +257,7 @@ def run_loop(run: Run, sinks: Sinks) -> None:
         p.frames += batch.numel()
         if st.model is not None:  # the fixed-point stopping rule's record of tried moves
             observe(st.model, batch, parts.reward_key, run.inputs.terrain.width)
-        learn(run)
+        learn(run, batch.numel())
         # -- per-episode metrics --------------------------------------------------------------------
         rows = st.tracker.update(nxt.get("reward").squeeze(-1), nxt.get("done").squeeze(-1), success, qtarget,
                                  nxt.get("cell")[0].tolist(), frames_at, run.elapsed(), float(parts.explore.eps),

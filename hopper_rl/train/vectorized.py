@@ -13,10 +13,13 @@ explains why that keeps them independent); nothing one agent does changes anothe
 an agent's results do not depend on which or how many agents share its group (tested).
 
 The algorithm per agent is the single-seed loop's (``hopper_rl/train/loop.py``) for one rover,
-one frame per batch: ε-greedy action (EGreedyModule's schedule, stepped once per update), one
-environment step, the transition stored with PER's default priority, then ``updates_per_batch``
-Double-DQN / dueling updates once the memory holds ``max(learning_starts, batch_size)``
-transitions (TD0 target ``r + γ (1 - terminated) Q_target(s', a*)``, loss ``td²`` reduced per
+one frame per batch: ε-greedy action (EGreedyModule's schedule, stepped once per update, or per
+frame with ``agent.eps_anneal_per=frame``), one environment step (with ``env.slip``, HopperEnv's
+slip rule), the transition stored with PER's default priority, then ``updates_per_batch``
+Double-DQN / dueling updates on every ``agent.learn_every``-th frame once the memory holds
+``max(learning_starts, batch_size)`` transitions (PER's independent draws or, with
+``replay.sampling=segments``, Eq. 17's one draw per equal priority segment; TD0 target
+``r + γ (1 - terminated) Q_target(s', a*)``, loss ``td²`` reduced per
 ``agent.loss_reduction`` as DQNLoss does (the PER-weighted average for ``mean``), priorities
 ``|td|``, β annealed to ``beta_end``, target copied every ``target_update_interval`` updates),
 greedy evaluations every ``eval.every_frames`` frames. Its random draws come from its own
@@ -62,6 +65,7 @@ from hopper_rl.agents import anneal_beta, make_qnet
 from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet, BatchedReplay
 from hopper_rl.agents.loss import OPTIMIZERS
 from hopper_rl.agents.networks import count_height_levels
+from hopper_rl.agents.segment_sampler import BatchedSegmentSampler
 from hopper_rl.agents.warm_start import warm_start
 from hopper_rl.env import make_env
 from hopper_rl.env.rules import NUM_ACTIONS
@@ -126,10 +130,6 @@ def check_supported(cfg: DictConfig) -> None:
         (str(a.loss) != "l2", f"agent.loss={a.loss} (l2 only)"),
         (str(a.get("loss_reduction", "mean")) not in ("mean", "sum"), "agent.loss_reduction"),
         (str(a.optimizer) not in OPTIMIZERS, f"agent.optimizer={a.optimizer}"),
-        # readings of issue 11 that the batched memories and tables do not implement (yet)
-        (str(cfg.replay.get("sampling", "independent")) != "independent",
-         f"replay.sampling={cfg.replay.get('sampling')}"),
-        (float(cfg.env.get("slip", 0.0) or 0.0) != 0.0, f"env.slip={cfg.env.get('slip')}"),
         # no mid-run checkpoints: an interrupted group is trained again from frame 0 (see above)
         (int(cfg.checkpoint.every_frames) != 0, f"checkpoint.every_frames={cfg.checkpoint.every_frames}"),
         # K live viewers (spawn) or K servers on one port (serve) are not what a sweep wants
@@ -206,6 +206,8 @@ class Rovers:
         self.pool_size = sizes - 1  # random starts: any cell but the goal
         self.goal_local = torch.tensor(goal)
         self.max_steps = torch.tensor([e.max_steps for e in self.envs])
+        self.slip = torch.tensor([e.slip for e in self.envs], dtype=torch.float64)
+        self.slips = bool((self.slip > 0).any())
         width = max(int(s) for s in sizes)  # per-agent observation tables, padded, for evaluations
         self.eval_obs = torch.zeros(len(jobs), width, self.obs.shape[1])
         for k, e in enumerate(self.envs):
@@ -219,7 +221,18 @@ class Rovers:
         pick = pick + (pick >= self.goal_local).long()  # skip the goal
         return torch.where(self.random_start, pick + self.offset, self.start)
 
-    def step(self, action: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    def executed(self, action: torch.Tensor, uniform: torch.Tensor) -> torch.Tensor:
+        """The actions executed for the chosen ones under ``env.slip`` (HopperEnv.slipped's rule,
+        Eq. 3), from ``uniform [K, 2]``: with probability ``slip`` (first column) the move is one of
+        the three other actions, uniformly (second column: ``action + 1 + floor(3 u) mod 4``)."""
+        slips = uniform[:, 0] < self.slip
+        shift = 1 + (uniform[:, 1] * 3).long().clamp_(max=2)
+        return torch.where(slips, (action + shift) % 4, action)
+
+    def step(self, action: torch.Tensor, slip_uniform: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
+        """One step of every rover; ``slip_uniform [K, 2]`` (with ``env.slip > 0``) draws the slips."""
+        if self.slips:
+            action = self.executed(action, slip_uniform)
         at = self.state * NUM_ACTIONS + action  # one flat index for the four [cells * actions] tables
         nxt, reward = self.flat_next.index_select(0, at), self.flat_reward.index_select(0, at)
         term, goal = self.flat_terminal.index_select(0, at), self.flat_goal.index_select(0, at)
@@ -253,9 +266,14 @@ class Learners:
         self.batch_size, self.interval = int(a.batch_size), int(a.target_update_interval)
         self.updates_per_frame = int(a.updates_per_batch)
         self.learning_starts = max(int(a.learning_starts), self.batch_size)
+        # cadence and ε schedule as the single-seed loop's (hopper_rl.train.loop.learn)
+        self.learn_every = int(a.get("learn_every", 1))
+        self.eps_per_frame = str(a.get("eps_anneal_per", "update")) == "frame"
         sampler = None
-        if r.kind == "prioritized":
-            sampler = BatchedPrioritizedSampler(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
+        if r.kind == "prioritized":  # replay.sampling: TorchRL's independent draws, or Eq. 17's segments
+            segments = r.get("sampling", "independent") == "segments"
+            kind = BatchedSegmentSampler if segments else BatchedPrioritizedSampler
+            sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
         self.replay = BatchedReplay(k, int(r.size), obs_dim, self.batch_size, sampler)
         self.eps_init = torch.tensor(float(a.eps_init), dtype=torch.float32)
         self.eps_end = torch.tensor(float(a.eps_end), dtype=torch.float32)
@@ -424,6 +442,9 @@ class _GroupRun:
                                                 ("beta", "beta_end", "beta_anneal_frames")})
         self.generators = [torch.Generator().manual_seed(int(j.cfg.seed)) for j in jobs]
         self.columns = RANDOM_COLUMNS + learners.batch_size * learners.updates_per_frame
+        # env.slip's two draws per frame come last, so runs without slip keep their draws (and results)
+        self.slip_column = self.columns
+        self.columns += 2 * rovers.slips
         self.block: torch.Tensor | None = None
         self.ret = torch.zeros(self.k)
         self.qtarget = torch.zeros(self.k)
@@ -453,19 +474,25 @@ class _GroupRun:
             u = self.draws()
             obs = rv.obs[rv.state]
             action = ln.act(obs, u[:, 0], u[:, 1])
-            nxt, reward, term, goal, done = rv.step(action)
+            nxt, reward, term, goal, done = rv.step(action, u[:, self.slip_column:])
             next_obs = rv.obs[nxt]
             ln.replay.extend(obs, action, reward, next_obs, term)
             self.frames += 1
             y = None
-            if len(ln.replay) >= ln.learning_starts and ln.updates_per_frame:
+            learning = len(ln.replay) >= ln.learning_starts
+            if learning and ln.updates_per_frame and self.frames % ln.learn_every == 0:
                 b = ln.batch_size
                 if ln.replay.sampler is not None:
                     anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
+                eps = ln.eps.clone()  # learn() steps ε per update; eps_anneal_per=frame steps it below instead
                 for i in range(ln.updates_per_frame):
                     new = (reward, next_obs, term) if i == 0 else None
                     out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], new)
                     y = out if i == 0 else y
+                if ln.eps_per_frame:
+                    ln.eps = eps
+            if learning and ln.eps_per_frame:  # EGreedyModule.step's arithmetic, once per frame
+                ln.eps = torch.maximum(ln.eps_end, ln.eps - ln.eps_delta)
             if y is None:
                 y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), term[:, None].float()).squeeze(1)
             if self.track(reward, y, nxt, term & goal, done):  # an episode ended: new start cells there
