@@ -45,6 +45,10 @@ READINGS: dict[str, list[str]] = {
     "off_map_hazard": ["env.off_map=hazard"],
     "sampling_segments": ["replay.sampling=segments"],
     "slip0.1": ["env.slip=0.1"],
+    # combinations: the readings that shorten episodes (hazard at the map's edge, a 200-step cap)
+    # with the tutorial's cadence, which learns 5x less per frame
+    "hazard_cap200_every5": ["env.off_map=hazard", "env.max_steps=200", "agent.learn_every=5"],
+    "hazard_cap200": ["env.off_map=hazard", "env.max_steps=200"],
     "dueling_paper": ["agent.dueling_form=paper"],  # needs the vectorised engine's support (refused otherwise)
     "layers_per_levels4": ["agent.layers_per_levels=4"],
 }

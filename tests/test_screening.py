@@ -1,0 +1,57 @@
+"""experiments/protocol/screening.py: every screened reading is a config the vectorised engine runs
+(or refuses with one line), and the report's row counts what the run directories hold."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from helpers import compose_cfg
+
+from hopper_rl.errors import HopperError
+from hopper_rl.train.inputs import validate
+from hopper_rl.train.vectorized import check_supported
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments" / "protocol"))
+import screening  # noqa: E402
+
+
+@pytest.mark.parametrize("reading", screening.DEFAULT_READINGS)
+def test_each_default_reading_is_a_valid_config_the_vectorised_engine_runs(reading):
+    cfg = compose_cfg("+exp=terrainB", *screening.READINGS[reading])
+    validate(cfg)
+    check_supported(cfg)
+
+
+def test_readings_left_out_by_default_are_refused_by_name():
+    for reading in set(screening.READINGS) - set(screening.DEFAULT_READINGS):
+        with pytest.raises(HopperError, match=screening.READINGS[reading][0].split("=")[0]):
+            check_supported(compose_cfg("+exp=terrainB", *screening.READINGS[reading]))
+
+
+def _job(d: Path, seed: int, first: dict | None, reached: bool, episodes: list[tuple[int, int]]) -> Path:
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text(f"- +exp=terrainB\n- seed={seed}\n")
+    path = [[0, 0], [0, 1], [0, 0]] if not reached else [[0, 0], [0, 1]]
+    (d / "summary.json").write_text(json.dumps({
+        "seed": seed, "frames": 1000, "episodes": len(episodes), "first_success": first, "converged_episode": None,
+        "greedy": {"reached": reached, "path": path}, "optimal": reached, "oracle": {"min_energy_steps": 55}}))
+    rows = "\n".join(f"{i + 1},0,0,{steps},0,{success},0,0,0" for i, (steps, success) in enumerate(episodes))
+    (d / "episodes.csv").write_text("episode,frames,seconds,steps,return,success,epsilon,loss,qtarget\n" + rows + "\n")
+    return d
+
+
+def test_report_row_counts_seeds_first_successes_and_the_paper_window(tmp_path):
+    runs = [
+        (_job(tmp_path / "0", 0, {"frames": 120_000, "episode": 300}, True, [(10, 0), (20, 1), (30, 1)]), None),
+        (_job(tmp_path / "1", 1, {"frames": 90_000, "episode": 100}, False, [(40, 0), (50, 0)]), None),
+        (_job(tmp_path / "2", 2, None, False, [(60, 0)]), None),
+    ]
+    runs = [(d, json.loads((d / "summary.json").read_text())) for d, _ in runs]
+    r = screening.row("x", runs, "screen")
+    assert r["first"] == "2/3" and r["first_in_window"] == "1/3" and r["first_frames"] == "105,000 ± 21,213"
+    assert r["reached"] == "1/3" and r["optimal"] == "1/3" and r["fails"] == "loop 2"
+    assert r["episodes"] == "2 ± 1" and r["mean_first"] == 105_000
+    assert r["last100"] == "0.22 ± 0.38"  # success rates 2/3, 0, 0: mean 2/9, sd 0.385
