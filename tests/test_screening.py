@@ -55,3 +55,10 @@ def test_report_row_counts_seeds_first_successes_and_the_paper_window(tmp_path):
     assert r["reached"] == "1/3" and r["optimal"] == "1/3" and r["fails"] == "loop 2"
     assert r["episodes"] == "2 ± 1" and r["mean_first"] == 105_000
     assert r["last100"] == "0.22 ± 0.38"  # success rates 2/3, 0, 0: mean 2/9, sd 0.385
+
+
+def test_the_paper_preset_composes_with_an_experiment_and_the_vectorised_engine_runs_it():
+    cfg = compose_cfg("+exp=terrainB", "+preset=paper")
+    validate(cfg)
+    check_supported(cfg)
+    assert cfg.env.off_map == "hazard" and cfg.agent.name == "double_dueling" and cfg.env.max_steps == 1000
