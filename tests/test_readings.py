@@ -135,17 +135,10 @@ def test_network_options_are_validated():
             validate(compose_cfg(f"agent.layers_per_levels={bad}"))
 
 
-@pytest.mark.parametrize("override", ["agent.dueling_form=paper", "agent.layers_per_levels=2"])
-def test_vectorised_engine_runs_the_network_readings(override):
+@pytest.mark.parametrize("override", ["agent.dueling_form=paper", "agent.layers_per_levels=2",
+                                      "replay.sampling=segments", "env.slip=0.1"])
+def test_vectorised_engine_runs_the_readings(override):
     from hopper_rl.train.vectorized import check_supported
 
-    check_supported(compose_cfg(override))  # the update itself: tests/test_vectorized.py
-
-
-@pytest.mark.parametrize("override", ["replay.sampling=segments", "env.slip=0.1"])
-def test_vectorised_engine_refuses_the_readings_it_does_not_implement(override):
-    from hopper_rl.train.vectorized import check_supported
-
-    check_supported(compose_cfg())  # the defaults run there
-    with pytest.raises(HopperError, match=f"does not support {override.split('=')[0]}"):
-        check_supported(compose_cfg(override))
+    # the update itself: tests/test_vectorized.py; sampling and slip: tests/test_vectorized_readings.py
+    check_supported(compose_cfg(override))

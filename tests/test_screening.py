@@ -1,5 +1,5 @@
-"""experiments/protocol/screening.py: every screened reading is a config the vectorised engine runs
-(or refuses with one line), and the report's row counts what the run directories hold."""
+"""experiments/protocol/screening.py: every screened reading is a config the vectorised engine runs,
+and the report's row counts what the run directories hold."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 from helpers import compose_cfg
 
-from hopper_rl.errors import HopperError
 from hopper_rl.train.inputs import validate
 from hopper_rl.train.vectorized import check_supported
 
@@ -23,12 +22,6 @@ def test_each_default_reading_is_a_valid_config_the_vectorised_engine_runs(readi
     cfg = compose_cfg("+exp=terrainB", *screening.READINGS[reading])
     validate(cfg)
     check_supported(cfg)
-
-
-def test_readings_left_out_by_default_are_refused_by_name():
-    for reading in set(screening.READINGS) - set(screening.DEFAULT_READINGS):
-        with pytest.raises(HopperError, match=screening.READINGS[reading][0].split("=")[0]):
-            check_supported(compose_cfg("+exp=terrainB", *screening.READINGS[reading]))
 
 
 def _job(d: Path, seed: int, first: dict | None, reached: bool, episodes: list[tuple[int, int]]) -> Path:

@@ -49,10 +49,10 @@ READINGS: dict[str, list[str]] = {
     # with the tutorial's cadence, which learns 5x less per frame
     "hazard_cap200_every5": ["env.off_map=hazard", "env.max_steps=200", "agent.learn_every=5"],
     "hazard_cap200": ["env.off_map=hazard", "env.max_steps=200"],
-    "dueling_paper": ["agent.dueling_form=paper"],  # needs the vectorised engine's support (refused otherwise)
+    "dueling_paper": ["agent.dueling_form=paper"],
     "layers_per_levels4": ["agent.layers_per_levels=4"],
 }
-DEFAULT_READINGS = [r for r in READINGS if r not in ("dueling_paper", "layers_per_levels4")]
+DEFAULT_READINGS = list(READINGS)
 PAPER_FIRST = (110_000, 180_000)  # Table 3: frames to first success, 109 978-180 504
 PAPER_CONVERGED = (4_000, 8_000)  # Table 3: 4 296-7 665 episodes
 
