@@ -8,7 +8,9 @@
 # 110k-180k frames in every run, a path converged after 4 000-8 000 episodes). The closest was moves
 # off the map as hazards (terminal, -5): first success in 2 of 3 seeds (one of them, 162 062 frames,
 # inside the paper's window), 2 205 +- 454 episodes in 200k frames (the paper's thousands, against
-# ~300 with the defaults), but no greedy path reaching the target (0 of 3).
+# ~300 with the defaults), but no greedy path reaching the target (0 of 3). Segment sampling
+# (replay.sampling=segments) found the target in 3 of 3 seeds but kept ~300 episodes; hazard +
+# segments is the next candidate, not run yet.
 # Everything else stays Table 2's agent and the defaults (conf/config.yaml, conf/agent/dqn.yaml).
 env:
   off_map: hazard
