@@ -49,6 +49,8 @@ READINGS: dict[str, list[str]] = {
     # with the tutorial's cadence, which learns 5x less per frame
     "hazard_cap200_every5": ["env.off_map=hazard", "env.max_steps=200", "agent.learn_every=5"],
     "hazard_cap200": ["env.off_map=hazard", "env.max_steps=200"],
+    # the two readings that found the target most often (hazards more episodes, segments 3/3 seeds)
+    "hazard_segments": ["env.off_map=hazard", "replay.sampling=segments"],
     "dueling_paper": ["agent.dueling_form=paper"],
     "layers_per_levels4": ["agent.layers_per_levels=4"],
 }
