@@ -10,7 +10,7 @@
 # inside the paper's window), 2 205 +- 454 episodes in 200k frames (the paper's thousands, against
 # ~300 with the defaults), but no greedy path reaching the target (0 of 3). Segment sampling
 # (replay.sampling=segments) found the target in 3 of 3 seeds but kept ~300 episodes; hazard +
-# segments is the next candidate, not run yet.
+# segments together: 1 of 3 seeds, 1 964 episodes, no greedy path reaching the target.
 # Everything else stays Table 2's agent and the defaults (conf/config.yaml, conf/agent/dqn.yaml).
 env:
   off_map: hazard
