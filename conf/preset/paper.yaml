@@ -11,6 +11,8 @@
 # ~300 with the defaults), but no greedy path reaching the target (0 of 3). Segment sampling
 # (replay.sampling=segments) found the target in 3 of 3 seeds but kept ~300 episodes; hazard +
 # segments together: 1 of 3 seeds, 1 964 episodes, no greedy path reaching the target.
+# 10 seeds (experiments/protocol/preset_paper_10seeds.md): first success 8/10 (defaults 4/10), 3/10
+# inside the paper's window, ~2 200 episodes, greedy path reaching the target 0/10.
 # Everything else stays Table 2's agent and the defaults (conf/config.yaml, conf/agent/dqn.yaml).
 env:
   off_map: hazard
