@@ -31,7 +31,7 @@ for p in (str(ROOT), str(HERE)):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from readings import behaviour, experiment_of, greedy_failure  # noqa: E402
+from readings import behaviour, experiment_of, fmt, greedy_failure  # noqa: E402
 
 # reading -> the overrides that change it (one at a time from today's defaults)
 READINGS: dict[str, list[str]] = {
@@ -83,14 +83,6 @@ def run(args: argparse.Namespace) -> None:
         print(f"{name}: exit {r.returncode}", flush=True)
 
 
-def _fmt(values: list[float], digits: int = 0) -> str:
-    if not values:
-        return "—"
-    mean = statistics.fmean(values)
-    sd = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{mean:,.{digits}f} ± {sd:,.{digits}f}"
-
-
 def _runs(sweep: Path, exp: str, seeds: set[int] | None) -> list[tuple[Path, dict]]:
     out = []
     for path in sorted(sweep.glob("*/summary.json")):
@@ -113,15 +105,15 @@ def row(name: str, runs: list[tuple[Path, dict]], source: str) -> dict:
     in_window = sum(PAPER_FIRST[0] <= f["frames"] <= PAPER_FIRST[1] for f in first)
     return {
         "reading": name, "n": n, "source": source,
-        "first": f"{len(first)}/{n}", "first_frames": _fmt([f["frames"] for f in first]),
+        "first": f"{len(first)}/{n}", "first_frames": fmt([f["frames"] for f in first]),
         "first_in_window": f"{in_window}/{n}",
-        "first_episode": _fmt([f["episode"] for f in first]),
-        "episodes": _fmt([x["episodes"] for x in s]),
+        "first_episode": fmt([f["episode"] for f in first]),
+        "episodes": fmt([x["episodes"] for x in s]),
         "reached": f"{sum(x['greedy']['reached'] for x in s)}/{n}", "optimal": f"{sum(x['optimal'] for x in s)}/{n}",
         "fails": ", ".join(f"{k} {v}" for k, v in sorted(fails.items())) or "—",
-        "converged": f"{len(conv)}/{n}: {_fmt(conv)}",
-        "last100": _fmt([b[0] for b in beh if b[0] is not None], 2),
-        "steps100": _fmt([b[1] for b in beh if b[1] is not None]),
+        "converged": f"{len(conv)}/{n}: {fmt(conv)}",
+        "last100": fmt([b[0] for b in beh if b[0] is not None], 2),
+        "steps100": fmt([b[1] for b in beh if b[1] is not None]),
         "optimum_steps": s[0]["oracle"]["min_energy_steps"] if s else None,
         "mean_first": statistics.fmean([f["frames"] for f in first]) if first else None,
         "mean_episodes": statistics.fmean([x["episodes"] for x in s]) if s else None,
