@@ -282,6 +282,10 @@ class Learners:
         self.updates = 0
         self.loss_sum = torch.zeros(k, dtype=torch.float64)
 
+    def step_eps(self) -> None:
+        """EGreedyModule.step's arithmetic: ε down by one step, not below ``eps_end``."""
+        self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
+
     def act(self, obs: torch.Tensor, coin: torch.Tensor, random_action: torch.Tensor) -> torch.Tensor:
         greedy = self.net(obs.unsqueeze(1)).squeeze(1).argmax(-1)
         return torch.where(coin < self.eps, (random_action * 4).long().clamp_(max=3), greedy)
@@ -302,7 +306,8 @@ class Learners:
         minibatch's next states."""
         loss, y = self.update(uniform, *(new if new is not None else (None, None, None)))
         self.updates += 1
-        self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
+        if not self.eps_per_frame:  # EGreedyModule.step per update; eps_anneal_per=frame: per frame (the loop)
+            self.step_eps()
         if self.updates % self.interval == 0:
             self.target.flat.detach().copy_(self.net.flat.detach())
         self.loss_sum += loss.double()
@@ -484,15 +489,12 @@ class _GroupRun:
                 b = ln.batch_size
                 if ln.replay.sampler is not None:
                     anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
-                eps = ln.eps.clone()  # learn() steps ε per update; eps_anneal_per=frame steps it below instead
                 for i in range(ln.updates_per_frame):
                     new = (reward, next_obs, term) if i == 0 else None
                     out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], new)
                     y = out if i == 0 else y
-                if ln.eps_per_frame:
-                    ln.eps = eps
-            if learning and ln.eps_per_frame:  # EGreedyModule.step's arithmetic, once per frame
-                ln.eps = torch.maximum(ln.eps_end, ln.eps - ln.eps_delta)
+            if learning and ln.eps_per_frame:  # agent.eps_anneal_per=frame: ε stepped once per frame
+                ln.step_eps()
             if y is None:
                 y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), term[:, None].float()).squeeze(1)
             if self.track(reward, y, nxt, term & goal, done):  # an episode ended: new start cells there
