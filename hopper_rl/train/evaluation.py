@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import torch
 
 from hopper_rl.env.hopper_env import HopperEnv
+from hopper_rl.oracle import Plan
 
 
 @dataclass(frozen=True)
@@ -79,3 +81,21 @@ def gaps(greedy: GreedyResult, min_energy: float, discounted_optimum: float) -> 
       (:attr:`GreedyResult.episode_return`): the objective the agent optimises; 0 when optimal."""
     energy = None if greedy.energy is None else round(greedy.energy - min_energy, 9) + 0.0
     return {"energy": energy, "discounted": round(discounted_optimum - greedy.episode_return, 12) + 0.0}
+
+
+def oracle_scores(greedy: GreedyResult, plan: Plan) -> dict:
+    """A run summary's verdict on its final greedy path, against the oracle's ``plan``: the path,
+    whether it is min-energy optimal, its steps over the optimum's, both :func:`gaps`, and the
+    oracle's own numbers (one definition for both training engines)."""
+    optimal = bool(greedy.reached and greedy.energy is not None
+                   and math.isclose(greedy.energy, plan.min_energy.energy, abs_tol=1e-9))
+    return {
+        "greedy": greedy.to_json(),
+        "optimal": optimal,  # min-energy optimal: the oracle's energy
+        "steps_ratio": round(greedy.steps / plan.min_energy.steps, 4) if greedy.reached else None,
+        "gaps": gaps(greedy, plan.min_energy.energy, plan.discounted.value),  # both objectives
+        "oracle": {"min_energy": plan.min_energy.energy, "min_energy_steps": plan.min_energy.steps,
+                   "min_energy_path": [list(c) for c in plan.min_energy.path],
+                   "discounted_optimum": plan.discounted.value,
+                   "discounted_reaches_goal": plan.discounted.reaches_goal},
+    }

@@ -58,7 +58,7 @@ from hopper_rl.train.checkpoint import (
     set_global_rng_state,
     terrain_state,
 )
-from hopper_rl.train.evaluation import gaps, greedy_q_table, greedy_rollout
+from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout, oracle_scores
 from hopper_rl.train.inputs import Inputs, prepare, validate
 from hopper_rl.train.sinks import EPISODES_CSV, EVALS_CSV, Sinks, check_csv_rows
 from hopper_rl.train.state import RunState
@@ -516,16 +516,7 @@ def summarize(run: Run, wall: float) -> dict:
         "stopped_early": st.stopped_early,
         "first_success": p.first_success,
         "converged_episode": st.convergence.converged_episode(),
-        "greedy": greedy.to_json(),
-        # min-energy optimal: the oracle's energy; steps_ratio says how close to its fewest steps
-        "optimal": bool(greedy.reached and greedy.energy is not None
-                        and math.isclose(greedy.energy, plan.min_energy.energy, abs_tol=1e-9)),
-        "steps_ratio": round(greedy.steps / plan.min_energy.steps, 4) if greedy.reached else None,
-        "gaps": gaps(greedy, plan.min_energy.energy, plan.discounted.value),  # both objectives
-        "oracle": {"min_energy": plan.min_energy.energy, "min_energy_steps": plan.min_energy.steps,
-                   "min_energy_path": [list(c) for c in plan.min_energy.path],
-                   "discounted_optimum": plan.discounted.value,
-                   "discounted_reaches_goal": plan.discounted.reaches_goal},
+        **oracle_scores(greedy, plan),
         "resumes": p.resumes,
         # eval.stop_rule=fixed_point: what the last check found (null for the stable rule)
         "stop_rule": run.settings.stop_rule,

@@ -72,7 +72,7 @@ from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
 from hopper_rl.record import make_recorder
 from hopper_rl.train.checkpoint import FORMAT, atomic_save, config_changes, load_checkpoint, terrain_state
-from hopper_rl.train.evaluation import gaps, greedy_rollout
+from hopper_rl.train.evaluation import greedy_rollout, oracle_scores
 from hopper_rl.train.inputs import Inputs
 from hopper_rl.train.metrics import EPISODE_FIELDS, EVAL_FIELDS, Convergence, CsvLog
 
@@ -572,10 +572,6 @@ class _GroupRun:
         out = []
         for log in self.logs:
             j, plan, greedy = log.job, log.job.inputs.plan, log.greedy
-            oracle = {"min_energy": plan.min_energy.energy, "min_energy_steps": plan.min_energy.steps,
-                      "min_energy_path": [list(c) for c in plan.min_energy.path],
-                      "discounted_optimum": plan.discounted.value,
-                      "discounted_reaches_goal": plan.discounted.reaches_goal}
             out.append({
                 "run_name": j.run_name, "terrain": j.inputs.terrain.name, "agent": str(j.cfg.agent.name),
                 "replay": str(j.cfg.replay.kind), "seed": int(j.cfg.seed),
@@ -583,12 +579,8 @@ class _GroupRun:
                 "wall_seconds": round(wall, 3), "frames_per_second": round(self.frames / wall, 1),
                 "stopped_early": False, "first_success": log.first_success,
                 "converged_episode": log.convergence.converged_episode(),
-                "greedy": greedy.to_json(),
-                "optimal": bool(greedy.reached and greedy.energy is not None
-                                and math.isclose(greedy.energy, plan.min_energy.energy, abs_tol=1e-9)),
-                "steps_ratio": round(greedy.steps / plan.min_energy.steps, 4) if greedy.reached else None,
-                "gaps": gaps(greedy, plan.min_energy.energy, plan.discounted.value),  # both objectives
-                "oracle": oracle, "resumes": 0, "stop_rule": "stable", "fixed_point": None,  # the loop's keys
+                **oracle_scores(greedy, plan),
+                "resumes": 0, "stop_rule": "stable", "fixed_point": None,  # the loop's keys
                 # the group: wall_seconds and frames_per_second above are the group's, per agent
                 "vectorized": {"agents": self.k, "aggregate_frames_per_second": round(self.k * self.frames / wall, 1)},
             })
