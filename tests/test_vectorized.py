@@ -182,6 +182,29 @@ def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_
             assert torch.allclose(stored, expected.float(), rtol=1e-4)
 
 
+def test_the_hand_written_rmsprop_step_is_torch_optims_bit_for_bit(tmp_path):
+    # Learners steps RMSProp by hand (no torch.optim step() wrapper): the same weights and the same
+    # optimiser state_dict as torch.optim.RMSprop over a copy of the flat parameter, step after step.
+    ln = Learners(_jobs(tmp_path, [0, 1]), 8)
+    assert ln.hand_rmsprop
+    twin = torch.nn.Parameter(ln.net.flat.detach().clone())
+    reference = torch.optim.RMSprop([twin], lr=float(ln.optim.param_groups[0]["lr"]))
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(4):
+        grad = torch.randn(twin.shape, generator=gen)
+        ln.net.flat.grad.copy_(grad)
+        twin.grad = grad.clone()
+        ln.rmsprop_step()
+        reference.step()
+        assert torch.equal(ln.net.flat.detach(), twin.detach())
+    mine, theirs = ln.optim.state_dict(), reference.state_dict()
+    assert mine["param_groups"] == theirs["param_groups"]
+    assert mine["state"].keys() == theirs["state"].keys() == {0}
+    for key, value in theirs["state"][0].items():
+        assert torch.equal(mine["state"][0][key], value), key
+    assert not Learners(_jobs(tmp_path, [0], "agent.optimizer=adam"), 8).hand_rmsprop
+
+
 # -- determinism, independence, K-invariance ------------------------------------------------------
 def _results(jobs: list[Job]) -> dict[int, tuple[dict, list[dict], list[dict]]]:
     out = {}

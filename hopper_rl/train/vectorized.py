@@ -261,6 +261,15 @@ class Learners:
         self.net = BatchedQNet(nets, str(a.activation))
         self.target = BatchedQNet(targets, str(a.activation)).requires_grad_(False)
         self.optim = OPTIMIZERS[str(a.optimizer)]([self.net.flat], lr=float(a.lr))
+        # The paper's optimiser, RMSProp with torch's defaults (no momentum, not centred, no weight
+        # decay), is stepped by :meth:`rmsprop_step`: torch.optim.RMSprop's own arithmetic on its own
+        # state tensors, without its step() wrapper (hooks, profiler record, per-group Python),
+        # which cost ~0.2 ms of a ~1 ms frame at K = 1 against ~0.02 ms for the five ops. The
+        # optimiser object stays the owner of the state (state_dict / checkpoints unchanged).
+        group = self.optim.param_groups[0]
+        self.hand_rmsprop = isinstance(self.optim, torch.optim.RMSprop) and not (
+            group["momentum"] or group["centered"] or group["weight_decay"] or group["maximize"])
+        self.flat_data = self.net.flat.detach()  # the weights without autograd (in-place updates)
         self.double, self.gamma = bool(a.double), float(a.gamma)
         self.mean = str(a.get("loss_reduction", "mean")) == "mean"
         self.batch_size, self.interval = int(a.batch_size), int(a.target_update_interval)
@@ -341,10 +350,26 @@ class Learners:
             d_td = td * weight * 2.0 / total
         d_q = torch.zeros_like(q_all[:, :b]).scatter_(-1, action.unsqueeze(-1), d_td.unsqueeze(-1))
         self.net.backward(inputs, d_q)
-        self.optim.step()
+        if self.hand_rmsprop:
+            self.rmsprop_step()
+        else:
+            self.optim.step()
         if self.replay.sampler is not None:
             self.replay.sampler.update_priority(index, td.abs())
         return loss, y
+
+    def rmsprop_step(self) -> None:
+        """One ``torch.optim.RMSprop`` step (``_single_tensor_rmsprop`` without momentum, centring or
+        weight decay), op for op, on the optimiser's state: the same numbers, bit for bit (tested)."""
+        group, grad = self.optim.param_groups[0], self.net.flat.grad
+        state = self.optim.state[self.net.flat]
+        if not state:  # torch.optim.RMSprop's lazy initialisation
+            state["step"] = torch.zeros((), dtype=torch.get_default_dtype())
+            state["square_avg"] = torch.zeros_like(self.flat_data, memory_format=torch.preserve_format)
+        state["step"] += 1
+        alpha = group["alpha"]
+        avg = state["square_avg"].mul_(alpha).addcmul_(grad, grad, value=1 - alpha).sqrt().add_(group["eps"])
+        self.flat_data.addcdiv_(grad, avg, value=-group["lr"])
 
     def optimizer_state_of(self, k: int) -> dict:
         """Agent k's slice of the optimiser state, in ``torch.optim``'s format for its own network
