@@ -55,3 +55,23 @@ def test_the_paper_preset_composes_with_an_experiment_and_the_vectorised_engine_
     validate(cfg)
     check_supported(cfg)
     assert cfg.env.off_map == "hazard" and cfg.agent.name == "double_dueling" and cfg.env.max_steps == 1000
+
+
+def test_readings_groups_runs_by_condition_not_by_seed(tmp_path):
+    # readings.py's row key: the +exp name and every override that changes what is learned; seeds
+    # and output switches fall in the same row
+    import readings
+
+    def job(name: str, *overrides: str) -> Path:
+        d = tmp_path / name / ".hydra"
+        d.mkdir(parents=True)
+        (d / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+        return d.parent
+
+    a = job("0", "+exp=terrainB", "agent=dqn", "replay=uniform", "seed=0", "progress=False", "record.mode=off")
+    b = job("1", "+exp=terrainB", "agent=dqn", "replay=uniform", "seed=1", "progress=False", "record.mode=off")
+    c = job("2", "+exp=terrainB", "agent=dqn", "replay=prioritized", "seed=0")
+    d = job("3", "+exp=discrete", "seed=4", "record.mode=off")
+    assert readings.experiment_of(a) == readings.experiment_of(b) == "terrainB agent=dqn replay=uniform"
+    assert readings.experiment_of(c) == "terrainB agent=dqn replay=prioritized"
+    assert readings.experiment_of(d) == "discrete"

@@ -47,12 +47,19 @@ def behaviour(run_dir: Path) -> tuple[float | None, float | None]:
     return (sum(int(r["success"]) for r in rows) / len(rows), statistics.median(int(r["steps"]) for r in rows))
 
 
+# overrides that do not change what is learned (or that vary within one condition: the seed)
+NOT_A_CONDITION = ("seed=", "progress=", "record.mode=", "hydra.")
+
+
 def experiment_of(run_dir: Path) -> str:
-    overrides = (run_dir / ".hydra" / "overrides.yaml").read_text()
-    for line in overrides.splitlines():
-        if "+exp=" in line:
-            return line.split("+exp=")[1].strip().strip("'\"")
-    return "default"
+    """The run's condition: its ``+exp`` name, followed by any other override that changes what is
+    learned (``terrainB agent=dqn replay=uniform``), so one sweep over agents, replays or budgets
+    gives one row per condition."""
+    overrides = [line.removeprefix("- ").strip().strip("'\"")
+                 for line in (run_dir / ".hydra" / "overrides.yaml").read_text().splitlines() if line.strip()]
+    exp = next((o.split("+exp=")[1] for o in overrides if o.startswith("+exp=")), "default")
+    rest = [o for o in overrides if not o.startswith(("+exp=", *NOT_A_CONDITION))]
+    return " ".join([exp, *rest])
 
 
 def fmt(values: list[float], digits: int = 0) -> str:
@@ -85,12 +92,12 @@ def main() -> None:
              "min-energy optimal | greedy fails by | energy gap | discounted gap | converged episode (greedy) | "
              "episodes | behaviour: success, last 100 | behaviour: median steps (optimum) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name in sorted(runs):
+    for name in sorted(runs, key=lambda n: (n.split()[0], n)):
         rs = runs[name]
         s = [x[1] for x in rs]
         n = len(s)
         first = [x["first_success"]["frames"] for x in s if x["first_success"]]
-        pct = int(name[7]) if name.startswith("perturb") else None
+        pct = int(name[7]) if name.startswith("perturb") else None  # Table 3's row
         paper = PAPER_TABLE3[pct]["frames"] if pct in PAPER_TABLE3 else None
         reached = [x for x in s if x["greedy"]["reached"]]
         fails = defaultdict(int)
