@@ -2,7 +2,8 @@
 
 Reads a sweep of ``python -m hopper_rl.run`` jobs (any launcher) and writes one Markdown table per
 experiment: first success (Table 3's indicators 1-2, beside the paper's), the greedy path at the end
-(reached / min-energy optimal / how it fails: a loop, a hazard, the step cap), both gaps to the
+(reached / min-energy optimal / how it fails: a loop, a hazard, the step cap), how many of the
+periodic greedy evaluations during the run reached the goal, both gaps to the
 oracle (min energy, and the γ-discounted return the agent actually optimises; ``summary["gaps"]``),
 the converged episode (indicator 3, greedy reading), and the behaviour reading: success rate and
 median steps of the last 100 training episodes (ε = 0.1) against the min-energy path's steps.
@@ -51,6 +52,13 @@ def behaviour(run_dir: Path) -> tuple[float | None, float | None]:
 NOT_A_CONDITION = ("seed=", "progress=", "record.mode=", "hydra.")
 
 
+def greedy_evaluations(run_dir: Path) -> tuple[int, int]:
+    """``(evaluations whose greedy path reached the goal, evaluations)`` over the whole run (evals.csv)."""
+    with (run_dir / "evals.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return sum(int(r["reached"]) for r in rows), len(rows)
+
+
 def experiment_of(run_dir: Path) -> str:
     """The run's condition: its ``+exp`` name, followed by any other override that changes what is
     learned (``terrainB agent=dqn replay=uniform``), so one sweep over agents, replays or budgets
@@ -87,11 +95,12 @@ def main() -> None:
              "flown round to the step cap): the objective the agent optimises. Both from `summary.json`'s `gaps` "
              "(or, for runs written before it had them, the same numbers from the run's checkpoint, "
              "`hopper_rl.evaluate.score_run`). The paper's figures show neither gap: they plot steps per episode "
-             f"and accumulated Qtarget. Behaviour: the last {LAST} training episodes (ε-greedy).", "",
+             f"and accumulated Qtarget. Behaviour: the last {LAST} training episodes (ε-greedy). Evaluations: "
+             "the greedy path every `eval.every_frames` frames during the run, counted over all seeds.", "",
              "| experiment | frames | first success (k/n) | frames to first success | paper | greedy reaches goal | "
-             "min-energy optimal | greedy fails by | energy gap | discounted gap | converged episode (greedy) | "
+             "min-energy optimal | greedy fails by | evaluations reaching the goal (all seeds) | energy gap | discounted gap | converged episode (greedy) | "
              "episodes | behaviour: success, last 100 | behaviour: median steps (optimum) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in sorted(runs, key=lambda n: (n.split()[0], n)):
         rs = runs[name]
         s = [x[1] for x in rs]
@@ -109,11 +118,13 @@ def main() -> None:
         dgaps = [g["discounted"] for g in both]
         conv = [x["converged_episode"] for x in s if x["converged_episode"] is not None]
         beh = [behaviour(d) for d, _ in rs]
+        evals = [greedy_evaluations(d) for d, _ in rs]
         succ = [b[0] for b in beh if b[0] is not None]
         steps = [b[1] for b in beh if b[1] is not None]
         lines.append(
             f"| {name} | {s[0]['frames']:,} | {len(first)}/{n} | {fmt(first)} | {paper or '—'} | {len(reached)}/{n} | "
             f"{sum(x['optimal'] for x in s)}/{n} | {', '.join(f'{k} {v}' for k, v in sorted(fails.items())) or '—'} | "
+            f"{sum(e[0] for e in evals):,} of {sum(e[1] for e in evals):,} | "
             f"{fmt(gaps, 2)} | {fmt(dgaps, 3)} | {len(conv)}/{n}: {fmt(conv)} | {fmt([x['episodes'] for x in s])} | "
             f"{fmt(succ, 2)} | {fmt(steps)} ({s[0]['oracle']['min_energy_steps']}) |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
