@@ -118,6 +118,34 @@ class BatchedQNet(nn.Module):
         # ``flat.detach()``), so no autograd graph is recorded and no ``no_grad`` context is needed.
         self.layers = tuple(zip(weights[0::2], weights[1::2], strict=True))
         self.grads = tuple(zip(grads[0::2], grads[1::2], strict=True))
+        # Both dueling combinations are linear in the last layer's outputs [A (4), V (1)]:
+        # Q = out @ mix, mix = [I - 1/4; 1] (DuelingMlpDQNet's V + A - mean A) or [I; 1]
+        # (PaperDuelingMlpDQNet's V + A). So the forward pass uses one effective last layer
+        # (W @ mix, b @ mix), recomputed by :meth:`refresh` whenever the weights change, instead
+        # of slicing and combining after every forward (four ops per forward, three per frame).
+        w, b = self.layers[-1]
+        if self.form == "plain":
+            self.mix, self.head = None, (w, b)
+        else:
+            actions = w.shape[-1] - 1
+            eye = torch.eye(actions)
+            self.mix = torch.cat([eye - 1.0 / actions if self.form == "mean" else eye, torch.ones(1, actions)])
+            self.head = (torch.empty(*w.shape[:-1], actions), torch.empty(*b.shape[:-1], actions))
+            self.refresh()
+
+    def refresh(self) -> None:
+        """Recompute the effective last layer from the weights: call after every change of
+        :attr:`flat` (an optimiser step, :meth:`copy_`)."""
+        if self.mix is not None:
+            (w, b), (w_eff, b_eff) = self.layers[-1], self.head
+            torch.matmul(w, self.mix, out=w_eff)
+            torch.matmul(b, self.mix, out=b_eff)
+
+    def copy_(self, other: BatchedQNet) -> BatchedQNet:
+        """Take ``other``'s weights (a target network's hard update)."""
+        self.flat.detach().copy_(other.flat.detach())
+        self.refresh()
+        return self
 
     def split(self, flat: torch.Tensor) -> list[torch.Tensor]:
         """Views of a flat tensor laid out like :attr:`flat` (weights, gradients, optimiser state):
@@ -129,15 +157,6 @@ class BatchedQNet(nn.Module):
             at += n
         return out
 
-    def combine(self, out: torch.Tensor) -> torch.Tensor:
-        """Q values from the last layer's outputs (``[..., 4]`` advantages + ``[..., 1]`` value when dueling)."""
-        if self.form == "plain":
-            return out
-        advantage, value = out[..., :-1], out[..., -1:]
-        if self.form == "paper":
-            return value + advantage  # PaperDuelingMlpDQNet (Eq. 14 as printed)
-        return value + advantage - advantage.mean(dim=-1, keepdim=True)  # DuelingMlpDQNet's combination
-
     def forward_cached(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """``(Q [K, B, 4], inputs of every layer)``: what :meth:`backward` needs."""
         inputs = [x]
@@ -145,21 +164,22 @@ class BatchedQNet(nn.Module):
         for w, b in self.layers[:-1]:
             h = self.act(torch.baddbmm(b, h, w))
             inputs.append(h)
-        return self.combine(torch.baddbmm(self.layers[-1][1], h, self.layers[-1][0])), inputs
+        return torch.baddbmm(self.head[1], h, self.head[0]), inputs
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.forward_cached(x)[0]
+        """``Q [K, B, 4]`` without keeping the layers' inputs (acting, TD targets)."""
+        for w, b in self.layers[:-1]:
+            x = self.act(torch.baddbmm(b, x, w))
+        return torch.baddbmm(self.head[1], x, self.head[0])
 
     def backward(self, inputs: list[torch.Tensor], d_q: torch.Tensor) -> None:
         """Write the gradient of a loss into :attr:`flat`'s ``.grad`` (replacing what was there):
         ``d_q [K, n, 4]`` is the loss's derivative with respect to the Q values of the first ``n``
         rows of the :meth:`forward_cached` call that returned ``inputs``."""
         n = d_q.shape[1]
-        if self.form == "plain":
-            d = d_q
-        else:  # d Q_j / d A_i = [i = j] - 1/4 (mean form) or [i = j] (paper form); d Q_j / d V = 1
-            d_value = d_q.sum(-1, keepdim=True)
-            d = torch.cat([d_q - d_value / d_q.shape[-1] if self.form == "mean" else d_q, d_value], -1)
+        # dueling: Q = out @ mix, so d out = d Q @ mix^T (d Q_j / d A_i = [i = j] - 1/4 in the mean
+        # form, [i = j] in the paper's; d Q_j / d V = 1)
+        d = d_q if self.mix is None else torch.matmul(d_q, self.mix.T)
         for i in range(len(self.layers) - 1, -1, -1):
             x = inputs[i][:, :n]
             w_grad, b_grad = self.grads[i]
@@ -326,7 +346,7 @@ class BatchedPrioritizedSampler(Sampler):
     def update_priority(self, index: torch.Tensor, priority: torch.Tensor, *, storage: Any = None) -> None:
         """Set raw priorities ``priority [K, n]`` at ``index [K, n]`` (agent k's row only)."""
         priority = priority.detach().to(torch.float64)
-        self.max_priority = torch.maximum(self.max_priority, priority.max(dim=1).values)
+        self.max_priority = torch.maximum(self.max_priority, priority.amax(1))
         self.priority.scatter_(1, index, (priority + self.eps).pow(self.alpha))
         self._refresh(index)
 
@@ -339,7 +359,7 @@ class BatchedPrioritizedSampler(Sampler):
         cum_blocks = self.block_sum.cumsum(1)
         mass = uniform * cum_blocks[:, -1:]  # float64: uniform is promoted
         blk = torch.searchsorted(cum_blocks, mass, right=True).clamp_(max=self.blocks - 1)
-        rest = mass - (cum_blocks.gather(1, blk) - self.block_sum.gather(1, blk))
+        rest = mass - (cum_blocks - self.block_sum).gather(1, blk)  # the mass left inside block blk
         within = self._blocks_of(blk).cumsum(-1)  # [K, B, block]
         pos = torch.searchsorted(within, rest.unsqueeze(-1), right=True).squeeze(-1).clamp_(max=self.block - 1)
         index = (blk * self.block + pos).clamp_(max=size - 1)

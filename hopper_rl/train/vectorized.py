@@ -296,15 +296,15 @@ class Learners:
         self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
 
     def act(self, obs: torch.Tensor, coin: torch.Tensor, random_action: torch.Tensor) -> torch.Tensor:
-        greedy = self.net(obs.unsqueeze(1)).squeeze(1).argmax(-1)
+        greedy = self.net.forward(obs.unsqueeze(1)).squeeze(1).argmax(-1)
         return torch.where(coin < self.eps, (random_action * 4).long().clamp_(max=3), greedy)
 
     def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor,
                   q_next: torch.Tensor | None = None) -> torch.Tensor:
         """``r + γ (1 - terminated) Q_target(s', a*)``; ``next_obs [K, n, D]``, the rest ``[K, n]``
         (``terminated`` as 0/1 floats, as the replay memory stores it)."""
-        q_target = self.target(next_obs)
-        chooser = (self.net(next_obs) if q_next is None else q_next) if self.double else q_target
+        q_target = self.target.forward(next_obs)  # not Module.__call__: its hook checks cost per frame
+        chooser = (self.net.forward(next_obs) if q_next is None else q_next) if self.double else q_target
         best = q_target.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
         return reward + self.gamma * (1.0 - terminated) * best
 
@@ -318,7 +318,7 @@ class Learners:
         if not self.eps_per_frame:  # EGreedyModule.step per update; eps_anneal_per=frame: per frame (the loop)
             self.step_eps()
         if self.updates % self.interval == 0:
-            self.target.flat.detach().copy_(self.net.flat.detach())
+            self.target.copy_(self.net)
         self.loss_sum += loss.double()
         return None if new is None else y[:, self.batch_size]
 
@@ -354,6 +354,7 @@ class Learners:
             self.rmsprop_step()
         else:
             self.optim.step()
+        self.net.refresh()
         if self.replay.sampler is not None:
             self.replay.sampler.update_priority(index, td.abs())
         return loss, y
