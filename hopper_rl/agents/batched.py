@@ -247,17 +247,20 @@ class BatchedReplay:
             self.sampler.extend(slot)
         return slot
 
-    def sample(self, uniform: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor | None]:
+    def sample(self, uniform: torch.Tensor, extra_slot: int | None = None
+               ) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor | None]:
         """One minibatch per agent from ``uniform`` ``[K, B]`` draws in [0, 1) (each agent's own):
         ``(index [K, B], batch, importance weights [K, B] or None)``; ``batch["terminated"]`` is
-        0/1 floats (what the TD target multiplies by)."""
+        0/1 floats (what the TD target multiplies by). With ``extra_slot``, the batch's fields have
+        B + 1 rows, the last one that slot's transition (not a draw: not in ``index`` or the weights)."""
         if self.sampler is None:
             index = (uniform * self.size).long().clamp_(max=self.size - 1)
             weight = None
         else:
             index, info = self.sampler.sample_from_uniform(uniform, self.size)
             weight = info["priority_weight"]
-        rows = self.data.gather(1, index.unsqueeze(-1).expand(-1, -1, self.width))
+        rows_at = index if extra_slot is None else torch.cat([index, index.new_full((len(index), 1), extra_slot)], 1)
+        rows = self.data.gather(1, rows_at.unsqueeze(-1).expand(-1, -1, self.width))
         d = self.obs_dim
         batch = {"obs": rows[..., :d], "action": rows[..., d].long(), "reward": rows[..., d + 1],
                  "next_obs": rows[..., d + 2: 2 * d + 2], "terminated": rows[..., -1]}  # 0/1 floats

@@ -296,8 +296,9 @@ class Learners:
         self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
 
     def act(self, obs: torch.Tensor, coin: torch.Tensor, random_action: torch.Tensor) -> torch.Tensor:
+        """ε-greedy actions ``[K]``: ``random_action`` (long) where ``coin < ε``, else the greedy one."""
         greedy = self.net.forward(obs.unsqueeze(1)).squeeze(1).argmax(-1)
-        return torch.where(coin < self.eps, (random_action * 4).long().clamp_(max=3), greedy)
+        return torch.where(coin < self.eps, random_action, greedy)
 
     def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor,
                   q_next: torch.Tensor | None = None) -> torch.Tensor:
@@ -308,36 +309,32 @@ class Learners:
         best = q_target.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
         return reward + self.gamma * (1.0 - terminated) * best
 
-    def learn(self, uniform: torch.Tensor, new: tuple | None) -> torch.Tensor | None:
-        """One update of every agent from its own minibatch (``uniform [K, B]``); with ``new`` =
-        ``(reward, next_obs, terminated)`` of the frame just collected, also returns its TD target
-        under the pre-update networks (the accumulated Qtarget), from the same no-grad pass as the
-        minibatch's next states."""
-        loss, y = self.update(uniform, *(new if new is not None else (None, None, None)))
+    def learn(self, uniform: torch.Tensor, new_slot: int | None) -> torch.Tensor | None:
+        """One update of every agent from its own minibatch (``uniform [K, B]``); with ``new_slot``,
+        the replay slot of the frame just collected, also returns that frame's TD target under the
+        pre-update networks (the accumulated Qtarget), from the same pass as the minibatch's next states."""
+        loss, y = self.update(uniform, new_slot)
         self.updates += 1
         if not self.eps_per_frame:  # EGreedyModule.step per update; eps_anneal_per=frame: per frame (the loop)
             self.step_eps()
         if self.updates % self.interval == 0:
             self.target.copy_(self.net)
         self.loss_sum += loss.double()
-        return None if new is None else y[:, self.batch_size]
+        return None if new_slot is None else y[:, self.batch_size]
 
-    def update(self, uniform: torch.Tensor, new_reward: torch.Tensor | None, new_next_obs: torch.Tensor | None,
-               new_terminated: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    def update(self, uniform: torch.Tensor, new_slot: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The arithmetic of one update, tensors in and out: sample, TD targets, loss, gradient,
         optimiser step, new priorities. Returns ``(loss [K], TD targets [K, B (+1)])``."""
         b = self.batch_size
-        index, batch, weight = self.replay.sample(uniform)
-        s, s2, action = batch["obs"], batch["next_obs"], batch["action"]
-        reward, terminated, nexts = batch["reward"], batch["terminated"], s2
-        if new_reward is not None:  # the frame just collected rides along in the target passes
-            reward = torch.cat([reward, new_reward[:, None]], 1)
-            terminated = torch.cat([terminated, new_terminated[:, None].float()], 1)
-            nexts = torch.cat([s2, new_next_obs.unsqueeze(1)], 1)
+        # the frame just collected (new_slot) rides along as row B of the batch: its TD target comes
+        # from the same target pass; only the first B rows enter the loss
+        index, batch, weight = self.replay.sample(uniform, new_slot)
+        s, nexts, action = batch["obs"], batch["next_obs"], batch["action"][:, :b]
+        reward, terminated = batch["reward"], batch["terminated"]
         # Double DQN's chooser Q(s', .) comes from the same online pass as Q(s, .): one forward
         # over [s; s'] whose first b rows the backward pass uses
         q_all, inputs = self.net.forward_cached(torch.cat([s, nexts], 1) if self.double else s)
-        y = self.td_target(reward, nexts, terminated, q_all[:, b:] if self.double else None)
+        y = self.td_target(reward, nexts, terminated, q_all[:, s.shape[1]:] if self.double else None)
         td = q_all[:, :b].gather(-1, action.unsqueeze(-1)).squeeze(-1) - y[:, :b]
         # DQNLoss's reduction (torchrl.objectives.utils._reduce): with importance weights, "mean"
         # is the weighted average sum(w * td^2) / sum(w), "sum" is sum(w * td^2); d_td its derivative
@@ -477,6 +474,7 @@ class _GroupRun:
         self.slip_column = self.columns
         self.columns += 2 * rovers.slips
         self.block: torch.Tensor | None = None
+        self.block_actions: torch.Tensor | None = None
         self.ret = torch.zeros(self.k)
         self.qtarget = torch.zeros(self.k)
         self.loss_mark = torch.zeros(self.k, dtype=torch.float64)
@@ -490,24 +488,26 @@ class _GroupRun:
         self.t0 = time.perf_counter()
         self.wall = 0.0
 
-    def draws(self) -> torch.Tensor:
-        """This frame's uniform draws ``[K, columns]``, each row from its own agent's generator."""
+    def draws(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """This frame's uniform draws ``[K, columns]``, each row from its own agent's generator, and
+        the random actions ``[K]`` its second column gives (converted a block at a time)."""
         t = self.frames % BLOCK_FRAMES
         if t == 0:
             self.block = torch.stack([torch.rand(BLOCK_FRAMES, self.columns, generator=g) for g in self.generators], 1)
-        return self.block[t]
+            self.block_actions = (self.block[..., 1] * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+        return self.block[t], self.block_actions[t]
 
     def loop(self) -> None:
         rv, ln = self.rovers, self.learners
         bar = tqdm(total=self.total * self.k, unit="frame", disable=not self.cfg.progress, dynamic_ncols=True,
                    mininterval=0.5 if sys.stderr.isatty() else 10.0)
         while self.frames < self.total and not self.stop.requested:
-            u = self.draws()
+            u, random_action = self.draws()
             obs = rv.obs[rv.state]
-            action = ln.act(obs, u[:, 0], u[:, 1])
+            action = ln.act(obs, u[:, 0], random_action)
             nxt, reward, term, goal, done = rv.step(action, u[:, self.slip_column:])
             next_obs = rv.obs[nxt]
-            ln.replay.extend(obs, action, reward, next_obs, term)
+            slot = ln.replay.extend(obs, action, reward, next_obs, term)
             self.frames += 1
             y = None
             learning = len(ln.replay) >= ln.learning_starts
@@ -516,8 +516,7 @@ class _GroupRun:
                 if ln.replay.sampler is not None:
                     anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
                 for i in range(ln.updates_per_frame):
-                    new = (reward, next_obs, term) if i == 0 else None
-                    out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], new)
+                    out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], slot if i == 0 else None)
                     y = out if i == 0 else y
             if learning and ln.eps_per_frame:  # agent.eps_anneal_per=frame: ε stepped once per frame
                 ln.step_eps()
