@@ -56,8 +56,10 @@ class BatchedQNet(nn.Module):
     Built from the K single networks (so agent k starts with exactly the weights its own seed
     gives the single-seed loop) and exported back to their ``state_dict`` format
     (:meth:`state_dict_of`), so a job's ``checkpoint.pt`` loads into ``make_qnet`` like any other.
-    The dueling head's advantage (4) and value (1) layers are stored as one ``[K, h, 5]`` layer: one
-    ``baddbmm`` instead of two, the same arithmetic per output.
+    The dueling head's advantage (4) and value (1) layers are stored as one ``[K, h, 5]`` layer, and
+    since either combination of A and V is linear, the forward pass runs one effective ``[K, h, 4]``
+    layer (:meth:`refresh`): one ``baddbmm`` and no combining step (equal to TorchRL's networks up
+    to float rounding; tested).
 
     Why a hand-written backward (:meth:`forward_cached` + :meth:`backward`) instead of autograd:
     at one agent, the update of this 8-15-15-5 network is a few dozen tiny ops, and autograd's
