@@ -338,7 +338,7 @@ class BatchedPrioritizedSampler(Sampler):
         written = torch.where(rows > 0, rows, torch.inf)  # unwritten (zero) entries are no minimum
         # duplicate blocks in a row get the same value, so the scatter order does not matter
         self.block_sum.scatter_(1, blk, rows.sum(-1))
-        self.block_min.scatter_(1, blk, written.min(-1).values)
+        self.block_min.scatter_(1, blk, written.amin(-1))
 
     def extend(self, index: int) -> None:
         """A new transition at slot ``index`` of every agent's memory: the default priority."""
@@ -346,7 +346,7 @@ class BatchedPrioritizedSampler(Sampler):
         b = index // self.block
         rows = self.priority[:, b * self.block: (b + 1) * self.block]
         self.block_sum[:, b] = rows.sum(-1)
-        self.block_min[:, b] = torch.where(rows > 0, rows, torch.inf).min(-1).values
+        self.block_min[:, b] = torch.where(rows > 0, rows, torch.inf).amin(-1)
 
     def update_priority(self, index: torch.Tensor, priority: torch.Tensor, *, storage: Any = None) -> None:
         """Set raw priorities ``priority [K, n]`` at ``index [K, n]`` (agent k's row only)."""
@@ -362,14 +362,14 @@ class BatchedPrioritizedSampler(Sampler):
         if size <= 0:
             raise RuntimeError("cannot sample from an empty replay memory")
         cum_blocks = self.block_sum.cumsum(1)
-        mass = uniform * cum_blocks[:, -1:]  # float64: uniform is promoted
+        mass = uniform.double() * cum_blocks[:, -1:]  # float64 (converting first is cheaper than mixed-type mul)
         blk = torch.searchsorted(cum_blocks, mass, right=True).clamp_(max=self.blocks - 1)
         rest = mass - (cum_blocks - self.block_sum).gather(1, blk)  # the mass left inside block blk
         within = self._blocks_of(blk).cumsum(-1)  # [K, B, block]
         pos = torch.searchsorted(within, rest.unsqueeze(-1), right=True).squeeze(-1).clamp_(max=self.block - 1)
-        index = (blk * self.block + pos).clamp_(max=size - 1)
+        index = torch.add(pos, blk, alpha=self.block).clamp_(max=size - 1)
         stored = self.priority.gather(1, index)
-        p_min = self.block_min.min(dim=1, keepdim=True).values
+        p_min = self.block_min.amin(1, keepdim=True)
         return index, {"priority_weight": (stored / p_min).pow(-self.beta).float()}
 
     def sample(self, storage: Any, batch_size: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
