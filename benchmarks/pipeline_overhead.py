@@ -152,13 +152,21 @@ def dqn_trainer(frames: int) -> float:
     return fps
 
 
+RECORDING_ROWS = ("paper agent, PER", "paper agent, PER, recording on", "fused engine, PER",
+                  "fused engine, PER, recording on")
+
+
+ROUNDS: list[str] = []  # every measurement, in the order run (written under the tables)
+
+
 def median_of(repeats: int, runs: dict[str, Callable[[], float]]) -> dict[str, float]:
     """Round-robin: each round runs every measurement once, so load changes hit all alike."""
     values: dict[str, list[float]] = {k: [] for k in runs}
     for r in range(repeats):
         for name, run in runs.items():
             values[name].append(run())
-            print(f"round {r + 1}: {name}: {values[name][-1]:,.0f} frames/s", flush=True)
+            ROUNDS.append(f"round {r + 1}: {name}: {values[name][-1]:,.0f} frames/s")
+            print(ROUNDS[-1], flush=True)
     return {k: statistics.median(v) for k, v in values.items()}
 
 
@@ -168,11 +176,13 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--recording-out", type=Path, default=None)
+    p.add_argument("--recording-only", action="store_true",
+                   help="only the four recording on/off rows (more rounds in the same time)")
     args = p.parse_args()
     torch.set_num_threads(1)
     n = args.frames
     load_before = os.getloadavg()
-    fps = median_of(args.repeats, {
+    rows_to_run = {
         "paper agent, PER": lambda: pipeline(n, "replay=prioritized", "record.mode=off"),
         "paper agent, uniform": lambda: pipeline(n, "replay=uniform", "record.mode=off"),
         "bare loop, uniform": lambda: bare_loop(n),
@@ -182,24 +192,32 @@ def main() -> None:
         "fused engine, PER": lambda: fused(n, "replay=prioritized", "record.mode=off"),
         "fused engine, uniform": lambda: fused(n, "replay=uniform", "record.mode=off"),
         "fused engine, PER, recording on": lambda: fused(n, "replay=prioritized", "record.mode=save"),
-    })
+    }
+    if args.recording_only:
+        rows_to_run = {k: v for k, v in rows_to_run.items() if k in RECORDING_ROWS}
+    fps = median_of(args.repeats, rows_to_run)
     load_after = os.getloadavg()
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     when = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
+    flags = " --recording-only" if args.recording_only else ""
     head = (f"Measured {when} with `python benchmarks/pipeline_overhead.py "
-            f"--frames {n} --repeats {args.repeats}`: {n} frames per measurement, {args.repeats} rounds "
+            f"--frames {n} --repeats {args.repeats}{flags}`: {n} frames per measurement, {args.repeats} rounds "
             f"(each round runs every row once, back to back), median shown; 1 torch thread, {os.cpu_count()} cores. "
-            f"Load average (1 min) {load_before[0]:.1f} before, {load_after[0]:.1f} after (`uptime`: {uptime}); "
-            f"the machine was shared with other jobs, so absolute numbers are low and only the ratios "
-            f"within this run compare.\n")
-    sb3_fps, bare = fps["SB3 DQN"], fps["bare loop, uniform"]
-    rows = ["| configuration | frames/s | vs SB3 DQN | time per frame / bare loop |", "|---|---:|---:|---:|"]
-    names = ("paper agent, PER", "paper agent, uniform", "bare loop, uniform", "SB3 DQN", "TorchRL DQNTrainer, PER",
-             "fused engine, PER", "fused engine, uniform")
-    for name in names:
-        rows.append(f"| {name} | {fps[name]:,.0f} | {fps[name] / sb3_fps:.2f}x | {bare / fps[name]:.2f}x |")
-    table = "\n".join(rows)
-    print(table)
+            f"Load average (1 min) {load_before[0]:.1f} before, {load_after[0]:.1f} after (`uptime`: {uptime})"
+            + ("; the machine was shared with other jobs, so absolute numbers are low and only the ratios "
+               "within this run compare.\n" if max(load_before[0], load_after[0]) > 1.5 else
+               "; no other job was running.\n"))
+    rounds = "\n\nEvery round, in the order run:\n\n```\n" + "\n".join(ROUNDS) + "\n```\n"
+    table = ""
+    if not args.recording_only:
+        sb3_fps, bare = fps["SB3 DQN"], fps["bare loop, uniform"]
+        rows = ["| configuration | frames/s | vs SB3 DQN | time per frame / bare loop |", "|---|---:|---:|---:|"]
+        names = ("paper agent, PER", "paper agent, uniform", "bare loop, uniform", "SB3 DQN",
+                 "TorchRL DQNTrainer, PER", "fused engine, PER", "fused engine, uniform")
+        for name in names:
+            rows.append(f"| {name} | {fps[name]:,.0f} | {fps[name] / sb3_fps:.2f}x | {bare / fps[name]:.2f}x |")
+        table = "\n".join(rows)
+        print(table)
     rec_rows = ["| engine | record.mode=off frames/s | record.mode=save frames/s | time per frame, save vs off |",
                 "|---|---:|---:|---:|"]
     for engine, off_key, on_key in (("TorchRL pipeline", "paper agent, PER", "paper agent, PER, recording on"),
@@ -208,10 +226,10 @@ def main() -> None:
         rec_rows.append(f"| {engine} | {off:,.0f} | {on:,.0f} | {100 * (off / on - 1):+.1f} % |")
     rec = "\n".join(rec_rows) + f"\n\n(median of {args.repeats} rounds; the paper agent with PER)"
     print(rec)
-    if args.out:
-        args.out.write_text(f"# The paper's agent: TorchRL pipeline, SB3 DQN, bare loop\n\n{head}\n{table}\n")
+    if args.out and table:
+        args.out.write_text(f"# The paper's agent: TorchRL pipeline, SB3 DQN, bare loop\n\n{head}\n{table}{rounds}")
     if args.recording_out:
-        args.recording_out.write_text(f"# Recording on/off, the paper's configuration\n\n{head}\n{rec}\n")
+        args.recording_out.write_text(f"# Recording on/off, the paper's configuration\n\n{head}\n{rec}{rounds}")
 
 
 if __name__ == "__main__":
