@@ -21,6 +21,7 @@ import torch
 from helpers import compose_cfg
 from tensordict import TensorDict
 from torchrl.data import Categorical
+from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 
 from hopper_rl.agents import TargetValues, anneal_beta, is_prioritized, make_actor, make_loss, make_qnet, make_replay
 from hopper_rl.agents.networks import QTable
@@ -683,15 +684,19 @@ def test_target_nets_are_frozen_and_get_no_gradient():
     assert scorer.target is not qnet and not any(p.requires_grad for p in scorer.target.parameters())
 
 
-def test_prioritized_replay_without_a_sampling_key_samples_independently():
+def test_a_replay_config_without_its_torchrl_nodes_is_refused():
     from omegaconf import OmegaConf
-    from torchrl.data import TensorDictPrioritizedReplayBuffer
 
-    # a caller's replay config from before replay.sampling existed: TorchRL's independent draws
+    # a caller's replay config from before the parts were built from TorchRL's nodes: no quiet
+    # hand-built memory, a one-line refusal naming the node
     cfg = OmegaConf.create({"kind": "prioritized", "size": 100, "alpha": 0.6, "beta": 0.4, "eps": 1e-6})
-    rb = make_replay(cfg, batch_size=8)
-    assert type(rb) is TensorDictPrioritizedReplayBuffer and is_prioritized(rb)
-    assert rb.storage.max_size == 100
+    with pytest.raises(HopperError, match=r"^replay.torchrl.storage is missing: the config names no TorchRL"):
+        make_replay(cfg, batch_size=8)
+    # without replay.sampling: TorchRL's independent draws, as before
+    cfg = OmegaConf.to_container(compose_cfg("replay=prioritized").replay, resolve=True)
+    del cfg["sampling"]
+    rb = make_replay(OmegaConf.create(cfg), batch_size=8)
+    assert type(rb.sampler) is PrioritizedSampler and rb.storage.max_size == 20000
 
 
 @pytest.mark.parametrize("reduction", [None, "mean", "sum"])

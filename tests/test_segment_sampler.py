@@ -9,7 +9,8 @@ import pytest
 import torch
 from helpers import compose_cfg
 from tensordict import TensorDict
-from torchrl.data import TensorDictPrioritizedReplayBuffer
+from torchrl.data import TensorDictReplayBuffer
+from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 
 from hopper_rl.agents import anneal_beta, is_prioritized, make_replay
 from hopper_rl.agents.segment_sampler import SegmentPrioritizedSampler
@@ -136,7 +137,10 @@ def test_state_dict_round_trip_continues_the_same_draws():
 
 def test_defaults_and_validation():
     default = make_replay(compose_cfg().replay, batch_size=4, seed=0)
-    assert type(default) is TensorDictPrioritizedReplayBuffer and compose_cfg().replay.sampling == "independent"
+    # TorchRL's sampler/prioritized node in TorchRL's replay_buffer/tensordict node (the buffer
+    # TensorDictPrioritizedReplayBuffer would build: the same sampler, sync)
+    assert type(default) is TensorDictReplayBuffer and type(default.sampler) is PrioritizedSampler
+    assert compose_cfg().replay.sampling == "independent"
     seg = make_replay(compose_cfg("replay.sampling=segments").replay, batch_size=4, seed=0)
     assert isinstance(seg.sampler, SegmentPrioritizedSampler)
     assert is_prioritized(default) and is_prioritized(seg)

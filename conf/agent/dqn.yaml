@@ -1,4 +1,8 @@
 # The paper's DQN (§3.2, Table 2). double / dueling variants compose this file.
+defaults:
+  - torchrl: dqn           # agent.torchrl: the TorchRL nodes the learner is built from (conf/agent/torchrl/dqn.yaml)
+  - _self_
+
 name: dqn
 double: false             # Double DQN target (Eq. 13)
 dueling: false            # dueling head Q = V + A - mean(A) (Eq. 14-15)

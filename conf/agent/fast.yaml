@@ -6,6 +6,7 @@
 # pulled in below so that `agent=fast` keeps meaning the whole configuration.
 defaults:
   - /preset: fast
+  - torchrl: dqn           # agent.torchrl: the TorchRL nodes the learner is built from
   - _self_
 
 name: fast

@@ -1,6 +1,7 @@
 """Agents: Q networks, replay memories and the DQN family's loss, built from TorchRL parts.
 Factories are named after their config groups: ``agent`` -> :func:`make_actor` / :func:`make_loss`,
-``replay`` -> :func:`make_replay`."""
+``replay`` -> :func:`make_replay`; the replay memory, loss, target updater and optimiser come from
+TorchRL's own Hydra nodes in ``replay.torchrl`` / ``agent.torchrl`` (:mod:`hopper_rl.agents.nodes`)."""
 
 from hopper_rl.agents.learning import learning_reward_postproc, weight_duplicates
 from hopper_rl.agents.loss import PlainDQNLoss, TargetValues, make_loss, make_optimizer

@@ -22,8 +22,11 @@ from torchrl.modules import QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
+from hopper_rl.agents.nodes import build as build_node
 from hopper_rl.errors import HopperError
 
+# The optimisers agent.optimizer names (TorchRL's optimizer/rmsprop, adam, sgd nodes build them;
+# the vectorised engine builds them from this table).
 OPTIMIZERS = {"rmsprop": torch.optim.RMSprop, "adam": torch.optim.Adam, "sgd": torch.optim.SGD}
 
 
@@ -45,7 +48,9 @@ class PlainDQNLoss(DQNLoss):
     to the priority key."""
 
     def __init__(self, actor: QValueActor, qnet: nn.Module, gamma: float, **kwargs: Any) -> None:
-        super().__init__(actor, delay_value=True, **kwargs)
+        if not kwargs.setdefault("delay_value", True):  # its forward reads the bound target copy
+            raise HopperError("agent.torchrl.loss.delay_value=false: PlainDQNLoss needs a target network")
+        super().__init__(actor, **kwargs)
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.gamma = float(gamma)
         # Bound by make_loss once HardUpdate is attached (reading the target parameters before
@@ -85,34 +90,70 @@ class PlainDQNLoss(DQNLoss):
         return TensorDict(loss=loss)
 
 
+# DQNLossConfig's fields that name tensordict keys: set with ``set_keys`` (as TorchRL's own factory
+# for its loss/dqn node does), not passed to ``DQNLoss.__init__``.
+KEY_FIELDS = ("action_key", "action_value_key", "value_key", "reward_key", "done_key", "terminated_key",
+              "priority_key", "priority_weight_key")
+
+
+def dqn_loss(value_network: QValueActor, qnet: nn.Module | None = None, *, gamma: float | None,
+             **fields: Any) -> DQNLoss:
+    """The ``_target_`` of ``agent.torchrl.loss``: a ``DQNLoss`` from the fields of TorchRL's
+    ``loss/dqn`` node (``DQNLossConfig``: loss_function, delay_value, double_dqn, reduction, the
+    key fields, ...) and a TD(0) value estimator with discount ``gamma``.
+
+    With ``qnet`` (the module inside ``value_network``) a :class:`PlainDQNLoss`, the fast path the
+    training loop uses; without it, TorchRL's ``DQNLoss`` itself. Why not TorchRL's own target for
+    the node: it builds ``DQNLoss`` only, whose forward swaps parameters three times per call."""
+    if gamma is None:
+        raise HopperError("agent.torchrl.loss.gamma is null: the DQN family's TD(0) target needs a discount")
+    keys = {k.removesuffix("_key"): fields.pop(k) for k in KEY_FIELDS if fields.get(k) is not None}
+    fields = {k: v for k, v in fields.items() if k not in KEY_FIELDS}
+    if qnet is None:
+        loss = DQNLoss(value_network, **fields)
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=float(gamma))
+    else:
+        loss = PlainDQNLoss(value_network, qnet, float(gamma), **fields)
+    if keys:
+        loss.set_keys(**keys)
+    return loss
+
+
+def _nodes(agent: Any) -> Any:
+    return agent.get("torchrl") or {}
+
+
 def make_loss(agent: Any, actor: QValueActor, qnet: nn.Module | None = None) -> tuple[DQNLoss, HardUpdate]:
     """``DQNLoss`` (Double DQN per ``agent.double``) and a ``HardUpdate`` that copies the
     evaluation net into the target net after every ``agent.target_update_interval`` learning
-    steps (torchrl 0.15 copies on calls K, 2K, ...; ``tests/test_agents.py`` checks it).
+    steps (torchrl 0.15 copies on calls K, 2K, ...; ``tests/test_agents.py`` checks it), built from
+    TorchRL's ``loss/dqn`` and ``target_net_updater/hard`` nodes in ``agent.torchrl``.
 
     With ``qnet`` (the module inside ``actor``) the loss is a :class:`PlainDQNLoss` (the fast path
     the training loop uses); without it, TorchRL's ``DQNLoss`` itself. Settings are checked once,
     in :mod:`hopper_rl.train.inputs` (before torch is imported)."""
-    gamma = float(agent.gamma)
-    interval = int(agent.target_update_interval)
-    reduction = str(agent.get("loss_reduction", "mean"))
-    kwargs = {"loss_function": str(agent.loss), "double_dqn": bool(agent.double), "reduction": reduction}
-    if qnet is None:
-        loss = DQNLoss(actor, delay_value=True, **kwargs)
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
-        return loss, HardUpdate(loss, value_network_update_interval=interval)
-    plain = PlainDQNLoss(actor, qnet, gamma, **kwargs)
-    updater = HardUpdate(plain, value_network_update_interval=interval)
-    plain.bind_target()
-    return plain, updater
+    nodes = _nodes(agent)
+    loss = build_node("loss", nodes.get("loss"), "agent.torchrl.loss", schema="dqn", value_network=actor, qnet=qnet)
+    # TorchRL's node is partial (its loss_module comes from the loss node): bound here, then built
+    updater = build_node("target_net_updater", nodes.get("target_net_updater"), "agent.torchrl.target_net_updater",
+                         loss_module=loss)()
+    if qnet is not None:
+        loss.bind_target()
+    return loss, updater
 
 
 def make_optimizer(agent: Any, loss: DQNLoss) -> torch.optim.Optimizer:
+    """The optimiser TorchRL's ``optimizer/<agent.optimizer>`` node builds (``agent.torchrl.optimizer``),
+    over the loss's parameters."""
     if agent.optimizer not in OPTIMIZERS:  # the one check a direct caller (tests, benchmarks) can hit
         raise HopperError(f"agent.optimizer must be one of {sorted(OPTIMIZERS)}, got {agent.optimizer!r}")
-    # foreach: one multi-tensor kernel per update over the net's 6-8 small tensors instead of a
-    # Python loop over them (the optimiser step ran 27 % faster; the same arithmetic)
-    return OPTIMIZERS[agent.optimizer](loss.parameters(), lr=float(agent.lr), foreach=True)
+    name = str(agent.optimizer)
+    node = (_nodes(agent).get("optimizer") or {}).get(name)
+    optimizer = build_node("optimizer", node, f"agent.torchrl.optimizer.{name}")(loss.parameters())
+    if not isinstance(optimizer, OPTIMIZERS[name]):  # the node's _target_ set by hand to another class
+        built = type(optimizer).__name__
+        raise HopperError(f"agent.optimizer={name} but agent.torchrl.optimizer.{name} builds {built}")
+    return optimizer
 
 
 class TargetValues:

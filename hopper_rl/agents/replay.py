@@ -1,7 +1,9 @@
 """Replay memories (``conf/replay``): uniform, or prioritized on TorchRL's C++ sum tree (Eq. 16-17).
 
-There is no fallback: if TorchRL's sum tree cannot load (an ABI mismatch between torch and
-torchrl), building the prioritized memory raises instead of quietly sampling uniformly.
+Each part is built from TorchRL's own Hydra node (``replay.torchrl``: ``storage/lazy_tensor``,
+``sampler/random`` or ``sampler/prioritized``, ``replay_buffer/tensordict``). There is no fallback:
+if TorchRL's sum tree cannot load (an ABI mismatch between torch and torchrl), building the
+prioritized memory raises instead of quietly sampling uniformly.
 """
 
 from __future__ import annotations
@@ -9,13 +11,12 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer, TensorDictReplayBuffer
+from torchrl.data import TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 
-from hopper_rl.agents.segment_sampler import SAMPLINGS, SegmentPrioritizedSampler
+from hopper_rl.agents.nodes import build as nodes_build
+from hopper_rl.agents.segment_sampler import SAMPLINGS
 from hopper_rl.errors import HopperError
-
-PRIORITY_KEY = "td_error"
 
 
 def replay_keys(reward_key: str = "reward", with_cell: bool = False) -> list:
@@ -28,29 +29,30 @@ def replay_keys(reward_key: str = "reward", with_cell: bool = False) -> list:
 
 
 def make_replay(replay: Any, batch_size: int, seed: int | None = None) -> TensorDictReplayBuffer:
-    """Settings are checked once, in :mod:`hopper_rl.train.inputs`; an unknown ``kind`` is still
-    refused here, so a direct caller never gets a uniform memory by accident."""
-    storage = LazyTensorStorage(int(replay.size))
-    if replay.kind == "uniform":
-        buffer = TensorDictReplayBuffer(storage=storage, batch_size=batch_size)
-    elif replay.kind == "prioritized":
-        sampling = replay.get("sampling", "independent")
-        if sampling == "independent":  # TorchRL's: B independent draws on the total priority
-            buffer = TensorDictPrioritizedReplayBuffer(
-                alpha=float(replay.alpha), beta=float(replay.beta), eps=float(replay.eps),
-                storage=storage, batch_size=batch_size, priority_key=PRIORITY_KEY,
-            )
-        elif sampling == "segments":  # Eq. 17: one draw in each of B equal priority segments
-            sampler = SegmentPrioritizedSampler(
-                int(replay.size), float(replay.alpha), float(replay.beta), float(replay.eps),
-                generator=None if seed is None else torch.Generator().manual_seed(int(seed)),
-            )
-            buffer = TensorDictReplayBuffer(storage=storage, sampler=sampler, batch_size=batch_size,
-                                            priority_key=PRIORITY_KEY)
-        else:
-            raise HopperError(f"replay.sampling must be one of {SAMPLINGS}, got {sampling!r}")
-    else:
+    """The replay memory, built from TorchRL's ``storage``, ``sampler`` and ``replay_buffer`` nodes
+    in ``replay.torchrl`` (:mod:`hopper_rl.agents.nodes`); ``batch_size`` is ``agent.batch_size``.
+
+    Settings are checked once, in :mod:`hopper_rl.train.inputs`; an unknown ``kind`` or
+    ``sampling`` is still refused here, so a direct caller never gets a uniform memory by accident.
+    ``replay.sampling=segments`` builds our :class:`SegmentPrioritizedSampler` on TorchRL's
+    ``sampler/prioritized`` fields (TorchRL has no segment sampler), seeded by ``seed``."""
+    if replay.kind not in ("uniform", "prioritized"):
         raise HopperError(f"replay.kind must be 'uniform' or 'prioritized', got {replay.kind!r}")
+    sampling = replay.get("sampling", "independent") if replay.kind == "prioritized" else None
+    if sampling not in (None, *SAMPLINGS):
+        raise HopperError(f"replay.sampling must be one of {SAMPLINGS}, got {sampling!r}")
+    nodes = replay.get("torchrl") or {}
+    storage = nodes_build("storage", nodes.get("storage"), "replay.torchrl.storage")
+    if sampling == "segments":
+        generator = None if seed is None else torch.Generator().manual_seed(int(seed))
+        sampler = nodes_build("sampler", nodes.get("sampler"), "replay.torchrl.sampler", schema="prioritized",
+                              generator=generator)
+    else:
+        sampler = nodes_build("sampler", nodes.get("sampler"), "replay.torchrl.sampler")
+    buffer = nodes_build("replay_buffer", nodes.get("replay_buffer"), "replay.torchrl.replay_buffer",
+                         storage=storage, sampler=sampler, batch_size=int(batch_size))
+    if is_prioritized(buffer) != (replay.kind == "prioritized"):  # e.g. replay.torchrl.sampler set by hand
+        raise HopperError(f"replay.kind={replay.kind} but replay.torchrl.sampler builds {type(sampler).__name__}")
     if seed is not None:
         buffer.set_rng(torch.Generator().manual_seed(int(seed)))
     return buffer

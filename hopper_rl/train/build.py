@@ -1,9 +1,11 @@
 """Construction in one place: ``build(cfg, inputs) -> Parts``, every TorchRL part of one run.
 
 The parts are the ones the README names: the batched ``HopperEnv``; an ε-greedy ``QValueActor``
-(``EGreedyModule``) run by a ``Collector``; a ``TensorDictReplayBuffer`` or
-``TensorDictPrioritizedReplayBuffer`` (C++ sum tree); ``DQNLoss`` (as :class:`PlainDQNLoss`, its
-fast forward) with ``HardUpdate``; the optimiser. Settings were checked once, before torch was
+(``EGreedyModule``) run by a ``Collector``; a ``TensorDictReplayBuffer`` over a
+``LazyTensorStorage`` with a ``RandomSampler`` or ``PrioritizedSampler`` (C++ sum tree); ``DQNLoss``
+(as :class:`PlainDQNLoss`, its fast forward) with ``HardUpdate``; the optimiser. The replay memory,
+loss, target updater and optimiser are built from TorchRL's own Hydra nodes (``replay.torchrl``,
+``agent.torchrl``: :mod:`hopper_rl.agents.nodes`). Settings were checked once, before torch was
 imported (:mod:`hopper_rl.train.inputs`); nothing here re-checks them.
 
 The collector is built separately (:func:`make_collector`), after a resumed run has put its rovers

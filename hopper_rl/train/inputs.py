@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from hopper_rl.env import make_rewards
 from hopper_rl.env.observations import OBSERVATIONS
@@ -32,6 +33,8 @@ LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
 EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.loop.Settings and train.vectorized
+# The TorchRL nodes the parts are built from (hopper_rl.agents.nodes), their values from the keys above
+TORCHRL_NODES = ("replay.torchrl", "agent.torchrl")
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
@@ -139,6 +142,21 @@ def validate(cfg: DictConfig) -> None:
         if not 0 <= alpha <= 1 or beta < 0:
             raise HopperError(f"replay.alpha must be in [0, 1] and replay.beta >= 0, got {alpha}, {beta}")
     validate_agent(cfg, sizes)
+    validate_nodes(cfg)
+
+
+def validate_nodes(cfg: DictConfig) -> None:
+    """The TorchRL nodes are there and resolve (their values are interpolations of keys checked
+    above). Their fields are checked against TorchRL's own schema when the part is built: that
+    schema lives in TorchRL, which this module does not import."""
+    for key in TORCHRL_NODES:
+        node = _get(cfg, key)
+        if not isinstance(node, DictConfig):
+            raise HopperError(f"{key} is missing: the config names no TorchRL nodes to build from")
+        try:
+            OmegaConf.to_container(node, resolve=True)
+        except OmegaConfBaseException as exc:
+            raise HopperError(f"{key}: {str(exc).splitlines()[0]}") from None
 
 
 def validate_agent(cfg: DictConfig, hidden: list[int]) -> None:

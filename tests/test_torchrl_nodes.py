@@ -1,0 +1,134 @@
+"""The replay memory, optimiser, target updater and loss are built from TorchRL's own Hydra nodes.
+
+``conf/`` carries, under ``replay.torchrl`` and ``agent.torchrl``, one node per part with TorchRL's
+``_target_`` and values interpolated from our keys; :mod:`hopper_rl.agents.nodes` merges each onto
+TorchRL's registered ConfigStore node and instantiates it. These tests fail if a part stopped
+coming from its node (a node changed by hand must change the part), if a node stopped being
+TorchRL's, or if a setting a node cannot hold were quietly dropped.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from helpers import compose_cfg
+from omegaconf import OmegaConf
+from torchrl.data import Categorical, TensorDictReplayBuffer
+from torchrl.data.replay_buffers.samplers import PrioritizedSampler, RandomSampler
+from torchrl.data.replay_buffers.storages import LazyTensorStorage
+from torchrl.objectives import HardUpdate
+
+from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet, make_replay
+from hopper_rl.agents.loss import PlainDQNLoss
+from hopper_rl.agents.nodes import option_for, registered
+from hopper_rl.agents.segment_sampler import SegmentPrioritizedSampler
+from hopper_rl.errors import HopperError
+from hopper_rl.train.inputs import validate
+
+SPEC = Categorical(4)
+
+
+def _learner(*overrides: str):
+    cfg = compose_cfg(*overrides)
+    qnet = make_qnet(cfg.agent, 3)
+    loss, updater = make_loss(cfg.agent, make_actor(qnet, SPEC), qnet)
+    return cfg, loss, updater, make_optimizer(cfg.agent, loss)
+
+
+@pytest.mark.parametrize("overrides,options", [
+    (["replay=uniform"], {"storage": "lazy_tensor", "sampler": "random", "replay_buffer": "tensordict"}),
+    (["replay=prioritized"], {"storage": "lazy_tensor", "sampler": "prioritized", "replay_buffer": "tensordict"}),
+])
+def test_the_replay_nodes_are_torchrl_configstore_nodes(overrides, options):
+    nodes = compose_cfg(*overrides).replay.torchrl
+    assert {group: option_for(group, nodes[group]._target_) for group in options} == options
+    # the composed config carries TorchRL's own _target_ (the one its registered node builds)
+    for group, option in options.items():
+        assert nodes[group]._target_ == registered(group, option)._target_
+
+
+@pytest.mark.parametrize("agent", ["dqn", "double_dueling", "fast"])
+def test_the_agent_nodes_are_torchrl_configstore_nodes(agent):
+    nodes = compose_cfg(f"agent={agent}").agent.torchrl
+    assert {name: option_for("optimizer", node._target_) for name, node in nodes.optimizer.items()} == {
+        "rmsprop": "rmsprop", "adam": "adam", "sgd": "sgd"}
+    assert option_for("target_net_updater", nodes.target_net_updater._target_) == "hard"
+    # the loss takes loss/dqn's fields (DQNLossConfig), built by our PlainDQNLoss factory
+    assert set(nodes.loss) - {"_target_"} <= set(registered("loss", "dqn"))
+
+
+def test_the_buffer_is_built_from_the_sampler_and_storage_nodes():
+    cfg = compose_cfg("replay=prioritized", "replay.alpha=0.3", "replay.beta=0.5", "replay.size=64")
+    assert cfg.replay.torchrl.sampler._target_ == "torchrl.data.replay_buffers.PrioritizedSampler"
+    rb = make_replay(cfg.replay, batch_size=8, seed=0)
+    assert type(rb) is TensorDictReplayBuffer and type(rb.sampler) is PrioritizedSampler
+    assert (rb.sampler.alpha, rb.sampler.beta, rb.sampler.max_size, rb.storage.max_size) == (0.3, 0.5, 64, 64)
+    assert type(rb.storage) is LazyTensorStorage and rb.priority_key == "td_error" and rb.batch_size == 8
+    # a node changed by hand changes the part: it is built from the node, not from replay.alpha
+    cfg.replay.torchrl.sampler.alpha = 0.7
+    cfg.replay.torchrl.storage.max_size = 32
+    rb = make_replay(cfg.replay, batch_size=8, seed=0)
+    assert (rb.sampler.alpha, rb.storage.max_size) == (0.7, 32)
+    assert type(make_replay(compose_cfg("replay=uniform").replay, batch_size=8).sampler) is RandomSampler
+    seg = make_replay(compose_cfg("replay.sampling=segments", "replay.eps=0.01").replay, batch_size=8, seed=0)
+    assert type(seg.sampler) is SegmentPrioritizedSampler and seg.sampler.priority_eps == 0.01
+
+
+def test_a_node_that_cannot_express_a_setting_is_refused():
+    cfg = compose_cfg("replay=prioritized")
+    OmegaConf.set_struct(cfg, False)
+    cfg.replay.torchrl.sampler.temperature = 2.0  # not a field of TorchRL's PrioritizedSamplerConfig
+    no_field = r"^replay.torchrl.sampler: Key 'temperature' not in 'PrioritizedSamplerConfig'$"
+    with pytest.raises(HopperError, match=no_field):
+        make_replay(cfg.replay, batch_size=8)
+    cfg = compose_cfg("replay=uniform")
+    cfg.replay.torchrl.sampler._target_ = "collections.OrderedDict"
+    with pytest.raises(HopperError, match=r"^TorchRL's ConfigStore has no 'sampler' node that builds collections"):
+        make_replay(cfg.replay, batch_size=8)
+    cfg.replay.torchrl.sampler._target_ = "torchrl.data.replay_buffers.PrioritizedSampler"
+    with pytest.raises(HopperError, match=r"^replay.torchrl.sampler: could not build torchrl.data.replay_buffers.Prio"):
+        make_replay(cfg.replay, batch_size=8)  # TorchRL's node has no alpha or beta of its own
+    OmegaConf.set_struct(cfg, False)
+    cfg.replay.torchrl.sampler.update(max_capacity=64, alpha=0.6, beta=0.4)
+    with pytest.raises(HopperError, match=r"^replay.kind=uniform but replay.torchrl.sampler builds PrioritizedSampl"):
+        make_replay(cfg.replay, batch_size=8)
+    cfg = compose_cfg("agent.torchrl.loss.delay_value=false")
+    qnet = make_qnet(cfg.agent, 3)
+    with pytest.raises(HopperError, match=r"^agent.torchrl.loss.delay_value=false: PlainDQNLoss needs a target"):
+        make_loss(cfg.agent, make_actor(qnet, SPEC), qnet)
+    with pytest.raises(HopperError, match=r"^agent.optimizer=rmsprop but agent.torchrl.optimizer.rmsprop builds Adam$"):
+        _learner("agent.torchrl.optimizer.rmsprop._target_=torch.optim.Adam")
+
+
+@pytest.mark.parametrize("name,cls,extra", [
+    ("rmsprop", torch.optim.RMSprop, {"alpha": 0.99, "eps": 1e-8, "momentum": 0.0, "centered": False}),
+    ("adam", torch.optim.Adam, {"eps": 1e-8, "betas": (0.9, 0.999), "amsgrad": False}),  # eps: torch's, not 1e-4
+    ("sgd", torch.optim.SGD, {"momentum": 0.0, "nesterov": False}),
+])
+def test_the_optimiser_is_built_from_its_node(name, cls, extra):
+    _, _, _, opt = _learner(f"agent.optimizer={name}", "agent.lr=0.125")
+    group = opt.param_groups[0]
+    assert type(opt) is cls and group["lr"] == 0.125 and group["foreach"] is True
+    assert {k: group[k] for k in extra} == extra
+    _, _, _, opt = _learner(f"agent.optimizer={name}", f"+agent.torchrl.optimizer.{name}.weight_decay=0.5")
+    assert opt.param_groups[0]["weight_decay"] == 0.5  # from the node
+
+
+def test_the_loss_and_target_updater_are_built_from_their_nodes():
+    cfg, loss, updater, _ = _learner("agent=double_dueling", "agent.target_update_interval=7", "agent.gamma=0.5",
+                                     "agent.loss=smooth_l1", "agent.loss_reduction=sum")
+    assert type(loss) is PlainDQNLoss and type(updater) is HardUpdate
+    assert (loss.double_dqn, loss.loss_function, loss.reduction, loss.gamma) == (True, "smooth_l1", "sum", 0.5)
+    assert loss.value_estimator.gamma == 0.5 and updater.value_network_update_interval == 7
+    _, loss, updater, _ = _learner("agent=dqn", "agent.torchrl.target_net_updater.value_network_update_interval=11",
+                                   "agent.torchrl.loss.double_dqn=true")
+    assert updater.value_network_update_interval == 11 and loss.double_dqn is True  # from the nodes
+
+
+def test_inputs_refuse_a_config_without_its_torchrl_nodes():
+    with pytest.raises(HopperError, match=r"^agent.torchrl is missing: the config names no TorchRL nodes"):
+        validate(compose_cfg("~agent.torchrl"))
+    with pytest.raises(HopperError, match=r"^replay.torchrl is missing"):
+        validate(compose_cfg("~replay.torchrl"))
+    with pytest.raises(HopperError, match=r"^replay.torchrl: "):  # an interpolation that cannot resolve
+        validate(compose_cfg("replay.torchrl.storage.max_size=${replay.nothing}"))
