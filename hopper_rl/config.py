@@ -16,3 +16,9 @@ NOT_LEARNING_KEYS = ("resume", "progress", "threads", "record", "checkpoint")
 def changes_learning(key: str) -> bool:
     """Whether the dotted config ``key`` (``record.mode``, ``agent.lr``, ...) can change what is learned."""
     return key.lstrip("+~").split(".")[0] not in NOT_LEARNING_KEYS
+
+# Where the config holds TorchRL's own Hydra nodes (hopper_rl/agents/nodes.py) and the one table
+# they read (replay.samplers): derived from the keys around them by interpolation. A checkpoint
+# written before they existed lacks them; a resume then compares the keys they are derived from.
+TORCHRL_NODES = ("replay.torchrl", "agent.torchrl")
+DERIVED_KEYS = (*TORCHRL_NODES, "replay.samplers")

@@ -9,6 +9,8 @@ TorchRL's, or if a setting a node cannot hold were quietly dropped.
 
 from __future__ import annotations
 
+import copy
+
 import pytest
 import torch
 from helpers import compose_cfg
@@ -23,6 +25,7 @@ from hopper_rl.agents.loss import PlainDQNLoss
 from hopper_rl.agents.nodes import option_for, registered
 from hopper_rl.agents.segment_sampler import SegmentPrioritizedSampler
 from hopper_rl.errors import HopperError
+from hopper_rl.train.checkpoint import config_changes
 from hopper_rl.train.inputs import validate
 
 SPEC = Categorical(4)
@@ -132,3 +135,18 @@ def test_inputs_refuse_a_config_without_its_torchrl_nodes():
         validate(compose_cfg("~replay.torchrl"))
     with pytest.raises(HopperError, match=r"^replay.torchrl: "):  # an interpolation that cannot resolve
         validate(compose_cfg("replay.torchrl.storage.max_size=${replay.nothing}"))
+
+
+def test_a_checkpoint_from_before_the_nodes_resumes_and_a_changed_node_does_not():
+    def resolved(*overrides: str) -> dict:
+        return OmegaConf.to_container(compose_cfg(*overrides), resolve=True)
+
+    current = resolved()
+    old = copy.deepcopy(current)  # a checkpoint's config written before the nodes existed
+    for group, key in (("agent", "torchrl"), ("replay", "torchrl"), ("replay", "samplers")):
+        del old[group][key]
+    assert config_changes(old, current) == []
+    assert config_changes(old, resolved("agent.lr=0.1")) == ["agent.lr: 0.0025 -> 0.1"]
+    # both with nodes: a node changed by hand is a change, like any other setting
+    assert config_changes(current, resolved("agent.torchrl.loss.double_dqn=false")) == [
+        "agent.torchrl.loss.double_dqn: True -> False"]

@@ -31,7 +31,7 @@ import torch
 from torchrl.checkpoint import GlobalRNGState
 from torchrl.data import TensorDictReplayBuffer
 
-from hopper_rl.config import NOT_LEARNING_KEYS, changes_learning
+from hopper_rl.config import DERIVED_KEYS, NOT_LEARNING_KEYS, changes_learning
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 
@@ -156,11 +156,14 @@ def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
 
 
 def config_changes(trained: Mapping, current: Mapping) -> list[str]:
-    """``key: trained -> current`` for every setting (but :data:`RESUMABLE_CHANGES`) that differs."""
+    """``key: trained -> current`` for every setting (but :data:`RESUMABLE_CHANGES`) that differs.
+    A TorchRL node the trained config lacks (written before the nodes existed) is not a change:
+    its values come from keys compared here (:data:`hopper_rl.config.DERIVED_KEYS`)."""
     a, b = _flatten(trained), _flatten(current)
+    derived = tuple(f"{key}." for key in DERIVED_KEYS)
     changes = []
     for key in sorted(set(a) | set(b)):
-        if not changes_learning(key):
+        if not changes_learning(key) or (key not in a and key.startswith(derived)):
             continue
         if a.get(key, "<absent>") != b.get(key, "<absent>"):
             changes.append(f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}")

@@ -14,6 +14,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from hopper_rl.config import TORCHRL_NODES
 from hopper_rl.env import make_rewards
 from hopper_rl.env.observations import OBSERVATIONS
 from hopper_rl.env.rules import OFF_MAP_MODES, Rewards
@@ -33,8 +34,6 @@ LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
 EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.loop.Settings and train.vectorized
-# The TorchRL nodes the parts are built from (hopper_rl.agents.nodes), their values from the keys above
-TORCHRL_NODES = ("replay.torchrl", "agent.torchrl")
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
