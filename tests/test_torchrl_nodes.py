@@ -22,7 +22,7 @@ from torchrl.objectives import HardUpdate
 
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet, make_replay
 from hopper_rl.agents.loss import PlainDQNLoss
-from hopper_rl.agents.nodes import option_for, registered
+from hopper_rl.agents.nodes import option_for, registered, torchrl_nodes
 from hopper_rl.agents.segment_sampler import SegmentPrioritizedSampler
 from hopper_rl.errors import HopperError
 from hopper_rl.train.checkpoint import config_changes
@@ -150,3 +150,15 @@ def test_a_checkpoint_from_before_the_nodes_resumes_and_a_changed_node_does_not(
     # both with nodes: a node changed by hand is a change, like any other setting
     assert config_changes(current, resolved("agent.torchrl.loss.double_dqn=false")) == [
         "agent.torchrl.loss.double_dqn: True -> False"]
+
+
+def test_torchrl_s_nodes_stay_out_of_hydra_s_config_store():
+    # TorchRL registers groups named like our settings (checkpoint, env, collector): left in the
+    # process-wide store they would turn evaluate's checkpoint=PATH into a failing group choice
+    from hydra.core.config_store import ConfigStore
+
+    assert set(torchrl_nodes()["sampler"]) >= {"random", "prioritized"}
+    assert not {"checkpoint", "collector", "sampler", "trainer"} & set(ConfigStore.instance().repo)
+    make_replay(compose_cfg("replay=uniform").replay, batch_size=8)
+    assert compose_cfg("checkpoint=pretrained", config_name="evaluate").checkpoint == "pretrained"
+    assert compose_cfg("checkpoint.every_frames=5").checkpoint.every_frames == 5

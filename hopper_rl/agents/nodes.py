@@ -13,15 +13,18 @@ torch and TorchRL (4-5 s), and a run checks its settings before that
 (:mod:`hopper_rl.train.inputs`); and TorchRL also registers top-level groups named like our own
 settings (``checkpoint``, ``env``, ``collector``, ``logger``), so a store registered before
 composition turns ``checkpoint=PATH`` (``hopper_rl.evaluate``) into a group choice that fails. So
-``conf/`` carries the nodes' ``_target_`` and values, and TorchRL's store is loaded (:func:`store`)
-only when a part is built, after the config is composed.
+``conf/`` carries the nodes' ``_target_`` and values, and TorchRL's nodes are read
+(:func:`torchrl_nodes`) only when a part is built, after the config is composed, and kept out of
+the store.
 """
 
 from __future__ import annotations
 
+import copy
+import functools
 from typing import Any
 
-from hydra.core.config_store import ConfigStore
+from hydra.core.config_store import ConfigNode, ConfigStore
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
@@ -29,26 +32,45 @@ from omegaconf.errors import OmegaConfBaseException
 
 from hopper_rl.errors import HopperError
 
+# TorchRL's ConfigStore groups our parts are built from
+GROUPS = ("storage", "sampler", "replay_buffer", "optimizer", "loss", "target_net_updater")
 
-def store() -> ConfigStore:
-    """Hydra's ConfigStore with TorchRL's nodes registered (importing TorchRL's configs does it)."""
-    import torchrl.trainers.algorithms.configs  # noqa: F401  (see the module docstring: not at import time)
 
-    return ConfigStore.instance()
+@functools.cache
+def torchrl_nodes() -> dict[str, dict[str, DictConfig]]:
+    """TorchRL's registered nodes of :data:`GROUPS`, ``{group: {option: structured config}}``.
+
+    Importing TorchRL's configs registers them in Hydra's process-wide ConfigStore, with top-level
+    groups named like our own settings (``checkpoint``, ``env``, ``collector``, ``logger``): a
+    config composed after that in the same process (a test, a notebook, an in-process sweep's next
+    job) would take ``checkpoint=PATH`` for a group choice and fail. So the nodes are read here, and
+    what that import added to the store is taken out again (the store's public ``repo``)."""
+    repo = ConfigStore.instance().repo
+    before = {group: set(entries) if isinstance(entries, dict) else None for group, entries in repo.items()}
+    import torchrl.trainers.algorithms.configs  # noqa: F401  (registers TorchRL's nodes)
+
+    nodes = {group: {name.removesuffix(".yaml"): copy.deepcopy(entry.node) for name, entry in repo[group].items()
+                     if isinstance(entry, ConfigNode)} for group in GROUPS}
+    for group in list(repo):
+        if group not in before:
+            del repo[group]
+        elif isinstance(before[group], set):
+            for name in set(repo[group]) - before[group]:
+                del repo[group][name]
+    return nodes
 
 
 def registered(group: str, name: str) -> DictConfig:
     """TorchRL's ConfigStore node ``group/name`` (e.g. ``sampler/prioritized``): its structured
     config, typed and closed to other fields (``OmegaConf.merge`` copies it, never changes it)."""
-    return store().load(f"{group}/{name}.yaml").node
+    return torchrl_nodes()[group][name]
 
 
 def option_for(group: str, target: str) -> str:
     """The option of TorchRL's ``group`` whose node builds ``target`` (e.g. ``random`` for
     ``torchrl.data.replay_buffers.RandomSampler``); a target TorchRL has no node for is refused."""
-    for entry in store().list(group):
-        name = entry.removesuffix(".yaml")
-        if registered(group, name).get("_target_") == target:
+    for name, node in torchrl_nodes()[group].items():
+        if node.get("_target_") == target:
             return name
     raise HopperError(f"TorchRL's ConfigStore has no {group!r} node that builds {target}")
 
