@@ -311,12 +311,17 @@ def test_the_launcher_plugin_is_found_outside_the_source_checkout(tmp_path):
 
 
 @pytest.mark.parametrize("override", ["checkpoint.every_frames=1000", "record.mode=spawn", "env.num_envs=2",
-                                      "agent=fast", "eval.stop_rule=fixed_point", "eval.max_steps=0"])
+                                      "agent=fast", "eval.stop_rule=fixed_point", "eval.max_steps=0",
+                                      "+agent.torchrl.optimizer.rmsprop.weight_decay=0.01",
+                                      "agent.torchrl.optimizer.rmsprop.lr=0.5",
+                                      "replay.torchrl.sampler.alpha=0.1", "replay.samplers.independent=x.Y"])
 def test_settings_the_engine_does_not_run_are_refused_not_ignored(override):
     from hopper_rl.errors import HopperError
     from hopper_rl.train.vectorized import check_supported
 
     check_supported(compose_cfg("record.mode=save"))  # the paper's agent, recorded, runs
+    for fine in (("replay=uniform", "agent.lr=0.01"), ("agent=dqn", "replay.alpha=0.3", "agent.optimizer=adam")):
+        check_supported(compose_cfg(*fine))  # the keys the TorchRL nodes derive from may change
     with pytest.raises(HopperError, match="hydra/launcher=vectorized does not support"):
         check_supported(compose_cfg(override))
 

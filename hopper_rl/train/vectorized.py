@@ -67,6 +67,7 @@ from hopper_rl.agents.loss import OPTIMIZERS
 from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.agents.segment_sampler import BatchedSegmentSampler
 from hopper_rl.agents.warm_start import warm_start
+from hopper_rl.config import CONFIG_DIR
 from hopper_rl.env import make_env
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
@@ -135,10 +136,29 @@ def check_supported(cfg: DictConfig) -> None:
         # K live viewers (spawn) or K servers on one port (serve) are not what a sweep wants
         (str(cfg.record.mode).lower() not in ("off", "save"), f"record.mode={cfg.record.mode} (off or save)"),
     ]
-    bad = [name for flag, name in unsupported if flag]
+    bad = [name for flag, name in unsupported if flag] + hand_set_torchrl_nodes(cfg)
     if bad:
         raise HopperError(f"hydra/launcher=vectorized does not support {', '.join(bad)}; "
                           f"run these jobs with another launcher")
+
+
+def hand_set_torchrl_nodes(cfg: DictConfig) -> list[str]:
+    """The TorchRL ConfigStore nodes (``agent.torchrl``, ``replay.torchrl``, ``replay.samplers``)
+    that differ from what ``conf/`` ships. This engine builds its own batched parts from the keys
+    those nodes are derived from, so a node set by hand (``+agent.torchrl.optimizer.rmsprop.
+    weight_decay=...``) would be ignored here: refused instead, by name."""
+    replay_file = Path(CONFIG_DIR) / "replay" / f"{cfg.replay.kind}.yaml"
+    shipped_replay = OmegaConf.load(replay_file) if replay_file.is_file() else OmegaConf.create()
+    shipped = {"agent.torchrl": OmegaConf.load(Path(CONFIG_DIR) / "agent" / "torchrl" / "dqn.yaml"),
+               "replay.torchrl": shipped_replay.get("torchrl"), "replay.samplers": shipped_replay.get("samplers")}
+    changed = []
+    for key, ref in shipped.items():
+        group, name = key.split(".")
+        node = cfg[group].get(name)
+        as_set = None if node is None else OmegaConf.to_container(node, resolve=False)
+        if as_set != (None if ref is None else OmegaConf.to_container(ref, resolve=False)):
+            changed.append(f"{key} set by hand (this engine reads the keys it is derived from)")
+    return changed
 
 
 def write_json(path: Path, data: Any) -> None:
