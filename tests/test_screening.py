@@ -75,3 +75,15 @@ def test_readings_groups_runs_by_condition_not_by_seed(tmp_path):
     assert readings.experiment_of(a) == readings.experiment_of(b) == "terrainB agent=dqn replay=uniform"
     assert readings.experiment_of(c) == "terrainB agent=dqn replay=prioritized"
     assert readings.experiment_of(d) == "discrete"
+
+
+def test_the_factor_comparison_uses_the_exact_fisher_test():
+    # experiments/agents/compare.py: two-sided Fisher exact p against textbook values (Fisher's
+    # tea-tasting table; the 1/9 vs 11/3 example), and symmetric in the table's orientation
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments" / "agents"))
+    import compare
+
+    assert compare.fisher_exact(3, 1, 1, 3) == pytest.approx(0.4857, abs=1e-4)
+    assert compare.fisher_exact(1, 9, 11, 3) == pytest.approx(0.002759, rel=1e-3)
+    assert compare.fisher_exact(9, 1, 3, 11) == pytest.approx(compare.fisher_exact(1, 9, 11, 3))
+    assert compare.fisher_exact(20, 20, 20, 20) == pytest.approx(1.0)

@@ -98,7 +98,8 @@ def main() -> None:
              f"and accumulated Qtarget. Behaviour: the last {LAST} training episodes (ε-greedy). Evaluations: "
              "the greedy path every `eval.every_frames` frames during the run, counted over all seeds.", "",
              "| experiment | frames | first success (k/n) | frames to first success | paper | greedy reaches goal | "
-             "min-energy optimal | greedy fails by | evaluations reaching the goal (all seeds) | energy gap | discounted gap | converged episode (greedy) | "
+             "min-energy optimal | greedy fails by | evaluations reaching the goal (all seeds) | energy gap | "
+             "discounted gap | converged episode (greedy) | "
              "episodes | behaviour: success, last 100 | behaviour: median steps (optimum) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in sorted(runs, key=lambda n: (n.split()[0], n)):
