@@ -182,6 +182,28 @@ def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_
             assert torch.allclose(stored, expected.float(), rtol=1e-4)
 
 
+@pytest.mark.parametrize("overrides", [("agent=double_dueling",), ("agent=dqn", "replay=uniform")], ids=str)
+def test_the_collected_frame_riding_along_gets_its_td_target_under_the_pre_update_networks(tmp_path, overrides):
+    # learn(uniform, slot) returns the just-stored transition's TD target (the accumulated Qtarget)
+    # from the minibatch's target pass: it must equal td_target() of that transition before the update
+    jobs = _jobs(tmp_path, [0, 1], *overrides)
+    rovers = Rovers(jobs)
+    ln = Learners(jobs, rovers.obs.shape[1])
+    gen = torch.Generator().manual_seed(5)
+    for _ in range(200):
+        state = torch.randint(0, 36, (2,), generator=gen) + rovers.offset
+        action = torch.randint(0, 4, (2,), generator=gen)
+        nxt = rovers.next_state[state, action]
+        reward, term = rovers.reward[state, action], rovers.terminal[state, action]
+        slot = ln.replay.extend(rovers.obs[state], action, reward, rovers.obs[nxt], term)
+    expected = ln.td_target(reward[:, None], rovers.obs[nxt].unsqueeze(1), term[:, None].float()).squeeze(1)
+    before = ln.net.flat.detach().clone()
+    y = ln.learn(torch.rand(2, ln.batch_size, generator=gen), slot)
+    assert not torch.equal(ln.net.flat.detach(), before)  # an update happened
+    assert torch.allclose(y, expected, atol=1e-6)
+    assert ln.learn(torch.rand(2, ln.batch_size, generator=gen), None) is None
+
+
 def test_the_hand_written_rmsprop_step_is_torch_optims_bit_for_bit(tmp_path):
     # Learners steps RMSProp by hand (no torch.optim step() wrapper): the same weights and the same
     # optimiser state_dict as torch.optim.RMSprop over a copy of the flat parameter, step after step.
