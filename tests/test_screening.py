@@ -57,7 +57,7 @@ def test_the_paper_preset_composes_with_an_experiment_and_the_vectorised_engine_
     assert cfg.env.off_map == "hazard" and cfg.agent.name == "double_dueling" and cfg.env.max_steps == 1000
 
 
-def test_readings_groups_runs_by_condition_not_by_seed(tmp_path):
+def test_readings_groups_runs_by_condition_not_by_seed_and_screening_by_experiment(tmp_path):
     # readings.py's row key: the +exp name and every override that changes what is learned; seeds
     # and output switches fall in the same row
     import readings
@@ -72,9 +72,11 @@ def test_readings_groups_runs_by_condition_not_by_seed(tmp_path):
     b = job("1", "+exp=terrainB", "agent=dqn", "replay=uniform", "seed=1", "progress=False", "record.mode=off")
     c = job("2", "+exp=terrainB", "agent=dqn", "replay=prioritized", "seed=0")
     d = job("3", "+exp=discrete", "seed=4", "record.mode=off")
-    assert readings.experiment_of(a) == readings.experiment_of(b) == "terrainB agent=dqn replay=uniform"
-    assert readings.experiment_of(c) == "terrainB agent=dqn replay=prioritized"
-    assert readings.experiment_of(d) == "discrete"
+    assert readings.condition_of(a) == readings.condition_of(b) == "terrainB agent=dqn replay=uniform"
+    assert readings.condition_of(c) == "terrainB agent=dqn replay=prioritized"
+    assert readings.condition_of(d) == "discrete"
+    # the screening files runs by experiment only: a reading's overrides must not hide its runs
+    assert readings.experiment_of(a) == readings.experiment_of(c) == "terrainB"
 
 
 def test_the_factor_comparison_uses_the_exact_fisher_test():

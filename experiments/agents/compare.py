@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "experiments" / "protocol"))
 
-from readings import behaviour, experiment_of  # noqa: E402
+from readings import behaviour, condition_of  # noqa: E402
 
 FACTORS = {  # factor -> (the agents or replays with it on, those with it off)
     "Double DQN": (("agent=double", "agent=double_dueling"), ("agent=dqn", "agent=dueling")),
@@ -59,7 +59,7 @@ def main() -> None:
     for factor, (on_keys, off_keys) in FACTORS.items():
         sides = []
         for keys in (on_keys, off_keys):
-            chosen = [(d, s) for d, s in runs if any(k in experiment_of(d).split() for k in keys)]
+            chosen = [(d, s) for d, s in runs if any(k in condition_of(d).split() for k in keys)]
             first = [s["first_success"]["frames"] for _, s in chosen if s["first_success"]]
             beh = [b for b in (behaviour(d)[0] for d, _ in chosen) if b is not None]
             sides.append({"n": len(chosen), "k": len(first), "frames": first, "behaviour": beh,

@@ -59,15 +59,22 @@ def greedy_evaluations(run_dir: Path) -> tuple[int, int]:
     return sum(int(r["reached"]) for r in rows), len(rows)
 
 
+def _overrides(run_dir: Path) -> list[str]:
+    return [line.removeprefix("- ").strip().strip("'\"")
+            for line in (run_dir / ".hydra" / "overrides.yaml").read_text().splitlines() if line.strip()]
+
+
 def experiment_of(run_dir: Path) -> str:
+    """The run's ``+exp`` name (``default`` without one)."""
+    return next((o.split("+exp=")[1] for o in _overrides(run_dir) if o.startswith("+exp=")), "default")
+
+
+def condition_of(run_dir: Path) -> str:
     """The run's condition: its ``+exp`` name, followed by any other override that changes what is
     learned (``terrainB agent=dqn replay=uniform``), so one sweep over agents, replays or budgets
     gives one row per condition."""
-    overrides = [line.removeprefix("- ").strip().strip("'\"")
-                 for line in (run_dir / ".hydra" / "overrides.yaml").read_text().splitlines() if line.strip()]
-    exp = next((o.split("+exp=")[1] for o in overrides if o.startswith("+exp=")), "default")
-    rest = [o for o in overrides if not o.startswith(("+exp=", *NOT_A_CONDITION))]
-    return " ".join([exp, *rest])
+    rest = [o for o in _overrides(run_dir) if not o.startswith(("+exp=", *NOT_A_CONDITION))]
+    return " ".join([experiment_of(run_dir), *rest])
 
 
 def fmt(values: list[float], digits: int = 0) -> str:
@@ -86,7 +93,7 @@ def main() -> None:
     runs = defaultdict(list)
     for summary_path in sorted(args.sweep.glob("*/summary.json")):
         run_dir = summary_path.parent
-        runs[experiment_of(run_dir)].append((run_dir, json.loads(summary_path.read_text())))
+        runs[condition_of(run_dir)].append((run_dir, json.loads(summary_path.read_text())))
     lines = [f"# The paper's protocol, two readings ({sum(map(len, runs.values()))} runs)", "",
              f"`python experiments/protocol/readings.py {args.sweep} --out {args.out}`. Mean ± sd over seeds; "
              "'k/n' counts seeds. Energy gap: the final greedy path's energy above the min-energy optimum "
