@@ -1,11 +1,18 @@
 """Rebuild ``experiments/<name>/`` from sweep directories: results (via ``analysis``) and README.
 
-    .venv/bin/python experiments/build.py SWEEP_DIR [SWEEP_DIR ...] [--staging DIR]
+    python experiments/build.py SWEEP_DIR [SWEEP_DIR ...] [--staging DIR]
 
 Every finished job (``summary.json``) of the given sweeps is filed under its ``+exp=NAME``
-(checkpoints and recordings left behind), each experiment is analysed into
-``experiments/NAME/results/`` and its README is written from the measured numbers. Unfinished
-jobs are listed and skipped: a README reports what ran to the end.
+(recordings left behind; checkpoints kept, since a run written before summaries carried both gaps
+has them recomputed from its network), each experiment is analysed into
+``experiments/NAME/results/`` (``python -m analysis``: figures, Table 3) and its README is written
+from the measured numbers: Table 3's indicators beside the paper's, both readings of "converged"
+(the greedy path; the ε-greedy behaviour of the last training episodes, as
+``experiments/protocol/readings.py`` reads it), both gaps to the oracle, one table row per run and
+the command of every sweep beside its numbers. Conditions are told apart by their overrides (one
+experiment may hold the paper's agent at two budgets, and ``agent=fast``). The overview table in
+``experiments/README.md`` (between its ``build.py`` markers) is rewritten from the same numbers.
+Unfinished jobs are listed and skipped: a README reports what ran to the end.
 """
 
 from __future__ import annotations
@@ -13,26 +20,41 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shlex
 import shutil
+import statistics
 import sys
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
+EXP_DIR = ROOT / "experiments"
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(EXP_DIR / "protocol"))  # readings.py: the protocol's two readings, one copy
 
 from omegaconf import OmegaConf  # noqa: E402
+from readings import LAST, behaviour, greedy_failure  # noqa: E402
 
-from analysis.report import report  # noqa: E402
-from analysis.table import PAPER_TABLE3, fmt_stats  # noqa: E402
+from analysis.load import condition_overrides, slug  # noqa: E402
+from analysis.report import paper_figs, report  # noqa: E402
+from analysis.table import PAPER_TABLE3, stats  # noqa: E402
+from hopper_rl.terrain import make_terrain  # noqa: E402
 
-EXP_DIR = ROOT / "experiments"
+PAPER_AGENT = ("double_dueling", "prioritized")  # Table 2's agent, what every conf/exp/*.yaml forces
+README_BEGIN = "<!-- build.py: results table, begin -->"
+README_END = "<!-- build.py: results table, end -->"
 
+_DISCRETE_PAPER_TEXT = ("a 30 × 30 plateau map, start [2.5, 27.5] → target [26.5, 3.5]; the converged path has "
+                        "48 steps mixing walks, rolls and hops (Fig. 10); steps per episode fall and settle "
+                        "(Figs. 11-12); accumulated Qtarget rises and settles (Fig. 13).")
 EXPERIMENTS: dict[str, dict[str, str]] = {
-    "discrete": {"title": "Discrete level map (§4.1, Figs. 9-13)",
-                 "paper": "a 30 × 30 plateau map, start [2.5, 27.5] → target [26.5, 3.5]; the converged path has "
-                          "48 steps mixing walks, rolls and hops (Fig. 10); steps per episode fall and settle "
-                          "(Figs. 11-12); accumulated Qtarget rises and settles (Fig. 13)."},
+    "discrete": {"title": "Discrete level map (§4.1, Figs. 9-13)", "paper": _DISCRETE_PAPER_TEXT},
+    "discrete_paper": {
+        "title": "Discrete level map with the paper's Fig. 9 character (§4.1, Figs. 9-13)",
+        "paper": _DISCRETE_PAPER_TEXT + " Fig. 9's map is unpublished; this one (`terrain=discrete_paper`, "
+                 "`hopper_rl.terrain.discrete_paper`, seed 55) is generated to have its character: plateaus and "
+                 "basins, cliffs beside the route, a min-energy route through the interior (`+exp=discrete` "
+                 "keeps the first stand-in map)."},
     "terrainA": {"title": "Continuous terrain A (§4.2, Figs. 14-16, 18 left, 19)",
                  "paper": "surface A converted to levels (§2.1), start [1.5, 1.5] → target [25.5, 27.5]; a "
                           "converged path around the hills (Fig. 16)."},
@@ -46,9 +68,25 @@ for _k in range(1, 5):
     EXPERIMENTS[f"perturb{_k}pct"] = {
         "title": f"Terrain B with {_k} % of cells perturbed (§4.2.2, Fig. 21, Table 3)",
         "paper": f"{9 * _k} of B's 900 cells changed by ±1 level (☆ in Fig. 21), one run: first success after "
-                 f"{_p['frames']:.0f} steps and {_p['seconds']:.0f} s, converged at episode {_p['episode']:.0f} "
+                 f"{_p['frames']:,} frames and {_p['seconds']} s, converged at episode {_p['episode']:,} "
                  f"(Table 3); {_CHANGE[_k <= 2]}."}
 
+FIGURE_TEXT = {  # file suffix -> (caption, the paper's figure kind in analysis.report.PAPER_FIGS)
+    "steps": ("Steps per episode over all episodes (left; a running mean once a run is long) and the first 400 "
+              "episodes magnified (right, unsmoothed): each seed thin, the median across seeds bold, the "
+              "interquartile range and the min-max range shaded", "steps"),
+    "qtarget": ("Accumulated Qtarget per episode: each seed thin, median bold, interquartile and min-max bands",
+                "qtarget"),
+    "paths": ("Final greedy path of every seed (red: does not reach the target) against the oracle's min-energy "
+              "path", "paths"),
+    "energy_gap": ("The greedy path's energy above the oracle's minimum at each evaluation, and whether it "
+                   "reached the target (not in the paper)", None),
+    "levels": ("Level map, start and target", "levels"),
+    "terrain3d": ("The terrain in 3-D", "terrain3d"),
+}
+
+
+# ---------------------------------------------------------------- labels, commands, formatting
 
 def exp_name(overrides: list[str]) -> str | None:
     for o in overrides:
@@ -57,13 +95,90 @@ def exp_name(overrides: list[str]) -> str | None:
     return None
 
 
-def stage(sweeps: list[Path], staging: Path) -> tuple[dict[str, Path], list[str]]:
-    """Copy each finished job (without checkpoint and recording) to staging/<exp>/<sweep>-<job>."""
+def condition_label(agent: str, replay: str, overrides: list[str]) -> str:
+    """A condition's name in the READMEs: which agent (the paper's, or ``agent=NAME``), then every
+    override that changes what is learned besides the experiment and the agent
+    (``collector.total_frames=1000000``); seeds and logging switches are not part of it."""
+    who = "the paper's agent" if (agent, replay) == PAPER_AGENT else f"agent={agent} ({replay} replay)"
+    rest = [o for o in condition_overrides(overrides) if not o.lstrip("+~").startswith(("exp=", "agent=", "replay="))]
+    return f"{who}, {' '.join(rest)}" if rest else who
+
+
+def sweep_command(task: list[str], hydra: list[str], name: str) -> str:
+    """The command line that made a sweep, from its ``multirun.yaml`` (task and Hydra overrides), with
+    the sweep directory put at ``multirun/NAME`` inside the repository."""
+    hy = [f"hydra.sweep.dir=multirun/{name}" if o.startswith("hydra.sweep.dir=") else o
+          for o in hydra if o != "hydra.mode=MULTIRUN"]
+    return "python -m hopper_rl.run -m " + " ".join(shlex.quote(o) for o in [*task, *hy])
+
+
+def run_command(overrides: list[str]) -> str:
+    """The command line of a single run (a run directory outside any sweep)."""
+    return "python -m hopper_rl.run " + " ".join(shlex.quote(o) for o in overrides)
+
+
+def indicator_cell(st: dict[str, Any], digits: int = 0) -> str:
+    """``mean ± sd (reached in k of n seeds)`` over the seeds that reached it, or ``not reached in
+    any of n seeds``: a null indicator is counted, never filled in."""
+    n, k = st["n"], st["reached"]
+    if k == 0:
+        return f"not reached in any of {n} seed{'s' if n != 1 else ''}"
+    sd = f" ± {st['sd']:,.{digits}f}" if k > 1 else ""
+    return f"{st['mean']:,.{digits}f}{sd} (reached in {k} of {n} seed{'s' if n != 1 else ''})"
+
+
+def mean_sd(values: list[float], digits: int = 0) -> str:
+    """``mean ± sd`` with thousands separators (readings.py's format); one value alone, ``—`` for none."""
+    if not values:
+        return "—"
+    if len(values) == 1:
+        return f"{values[0]:,.{digits}f}"
+    return f"{statistics.fmean(values):,.{digits}f} ± {statistics.stdev(values):,.{digits}f}"
+
+
+def seeds_text(k: int, n: int) -> str:
+    return f"{k} of {n} seed{'s' if n != 1 else ''}"
+
+
+def counts_text(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "—"
+
+
+FAILURE_PROSE = {"loop": "loop (the greedy path revisits a cell, so it would fly round for ever)",
+                 "hazard or cap": "stop short (a hazard, or the step cap)"}
+
+
+def failures_prose(counts: dict[str, int], total: int) -> str:
+    """``all 10 loop (...)`` / ``the other 9 loop (...)`` / ``of the other 5, 3 loop (...) and 2 stop
+    short (...)``: how the greedy paths that miss the target end."""
+    missed = sum(counts.values())
+    kinds = sorted(counts.items())
+    if len(kinds) == 1:
+        who = f"all {missed}" if missed == total else f"the other {missed}"
+        return f"{who} {FAILURE_PROSE.get(kinds[0][0], kinds[0][0])}"
+    who = "of all" if missed == total else "of the other"
+    return f"{who} {missed}, " + " and ".join(f"{v} {FAILURE_PROSE.get(k, k)}" for k, v in kinds)
+
+
+# ---------------------------------------------------------------- staging and reading
+
+def stage(sweeps: list[Path], staging: Path) -> tuple[dict[str, Path], dict[str, str], list[str]]:
+    """Copy each finished job (without recordings) to staging/<exp>/<sweep>-<job>; returns the
+    experiment folders, each staged job's command (by its staged name) and the skipped jobs."""
+    names = [s.name for s in sweeps]
+    if len(set(names)) != len(names):
+        raise SystemExit(f"error: sweep directories need distinct names (staged as NAME-JOB): {names}")
     if staging.exists():
         shutil.rmtree(staging)
     dirs: dict[str, Path] = {}
+    commands: dict[str, str] = {}
     skipped = []
     for sweep in sweeps:
+        multirun = sweep / "multirun.yaml"
+        sweep_cmd = None
+        if multirun.is_file():
+            ov = OmegaConf.load(multirun).hydra.overrides
+            sweep_cmd = sweep_command([str(o) for o in ov.task], [str(o) for o in ov.hydra], sweep.name)
         for cfg in sorted(sweep.rglob(".hydra/overrides.yaml")):
             job = cfg.parent.parent
             overrides = [str(o) for o in OmegaConf.load(cfg)]
@@ -74,118 +189,285 @@ def stage(sweeps: list[Path], staging: Path) -> tuple[dict[str, Path], list[str]
                 skipped.append(f"{job} ({' '.join(overrides)}): unfinished")
                 continue
             dest = staging / name / f"{sweep.name}-{job.name}"
-            shutil.copytree(job, dest, ignore=shutil.ignore_patterns("checkpoint.pt", "*.rrd", "*.tmp"))
+            shutil.copytree(job, dest, ignore=shutil.ignore_patterns("*.rrd", "*.tmp"))
+            commands[dest.name] = sweep_cmd or run_command(overrides)
             dirs[name] = staging / name
-    return dirs, skipped
+    return dirs, commands, skipped
 
 
-def agent_label(row: dict[str, Any]) -> str:
-    return f"{row['agent']} / {row['replay']}"
+def condition(name: str, label: str, runs: list[Any], table_row: dict[str, Any], commands: dict[str, str]) -> dict:
+    """Everything the READMEs say about one condition of one experiment, from its runs."""
+    summaries = [r.summary for r in runs]
+    n = len(runs)
+    per_run = []
+    for i, r in enumerate(runs):
+        s = r.summary
+        success, steps = behaviour(r.path)
+        per_run.append({"seed": r.seed, "summary": s, "failure": greedy_failure(s),
+                        "behaviour_success": success, "behaviour_steps": steps,
+                        "energy_gap": table_row["final_energy_gap"]["values"][i],
+                        "discounted_gap": table_row["final_discounted_gap"]["values"][i]})
+    fails: dict[str, int] = {}
+    for p in per_run:
+        if p["failure"] != "reached":
+            fails[p["failure"]] = fails.get(p["failure"], 0) + 1
+    agents = {s.get("vectorized", {}).get("agents") for s in summaries}
+    pct = name[7] if name.startswith("perturb") else None
+    return {
+        "experiment": name, "label": label,
+        "paper_agent": (summaries[0]["agent"], summaries[0]["replay"]) == PAPER_AGENT,
+        "n": n, "seeds": [r.seed for r in runs], "runs": per_run, "row": table_row,
+        "paper": PAPER_TABLE3.get(int(pct)) if pct else None,
+        "commands": sorted({commands[Path(r.path).name] for r in runs}),
+        "frames": stats([float(s["frames"]) for s in summaries]),
+        "episodes": [float(s["episodes"]) for s in summaries],
+        "fails": fails,
+        "behaviour_success": [p["behaviour_success"] for p in per_run if p["behaviour_success"] is not None],
+        "behaviour_steps": [p["behaviour_steps"] for p in per_run if p["behaviour_steps"] is not None],
+        "oracle": summaries[0]["oracle"],
+        "vectorized_agents": sorted(a for a in agents if a),
+    }
 
 
-def describe(row: dict[str, Any]) -> str:
-    """One honest sentence per condition, from the numbers."""
-    n = len(row["seeds"])
-    ind = row["indicators"]
-    frames = fmt_stats(row["frames_run"], "frames")
-    parts = [f"**{agent_label(row)}** ({n} seed{'s' if n > 1 else ''}, {frames} frames, "
-             f"{fmt_stats(row['wall_seconds'], 'seconds')} s):"]
-    fs = ind["frames"]
-    if fs["reached"] == 0:
-        parts.append("no training episode reached the target;")
+# ---------------------------------------------------------------- prose, from the numbers
+
+def _range(values: list[float], digits: int) -> str:
+    return f"{min(values):,.{digits}f}–{max(values):,.{digits}f}" if values else "—"
+
+
+def describe(c: dict[str, Any]) -> str:
+    """One honest paragraph per condition, every clause computed from its runs."""
+    n, row, ind = c["n"], c["row"], c["row"]["indicators"]
+    frames = c["frames"]["values"]
+    budget = f"{frames[0]:,.0f}" if len(set(frames)) == 1 else mean_sd(frames)
+    parts = [f"**{_cap(c['label'])}** ({n} seed{'s' if n != 1 else ''}, {budget} frames each, "
+             f"{mean_sd(c['episodes'])} episodes):"]
+    fs = [v for v in ind["frames"]["values"] if v is not None]
+    parts.append("no training episode reached the target in any seed;" if not fs else
+                 f"first success in {seeds_text(len(fs), n)}, at {mean_sd(fs)} frames"
+                 + (f" (range {_range(fs, 0)});" if len(fs) > 1 else ";"))
+    reached, optimal = row["greedy_reached"], row["optimal"]
+    if reached == 0:
+        parts.append(f"no final greedy path reaches the target: {failures_prose(c['fails'], n)};")
     else:
-        parts.append(f"first success at {fmt_stats(fs, 'frames')} frames ({fmt_stats(ind['seconds'], 'seconds')} s);")
-    parts.append(f"the final greedy path reaches the target in {row['greedy_reached']} of {n} "
-                 f"and is min-energy optimal in {row['optimal']} of {n};")
-    ce = ind["episode"]
-    parts.append("the greedy path never settled on a route to the target." if ce["reached"] == 0 else
-                 f"greedy path unchanged from episode {fmt_stats(ce, 'episode')} on ({_gap_text(row)}).")
+        gap = [v for v in row["final_energy_gap"]["values"] if v is not None]
+        parts.append(f"the final greedy path reaches the target in {seeds_text(reached, n)} (energy above the "
+                     f"minimum: {mean_sd(gap, 2)}), min-energy optimal in {optimal}"
+                     + (f"; {failures_prose(c['fails'], n)};" if c["fails"] else ";"))
+    ce = [v for v in ind["episode"]["values"] if v is not None]
+    parts.append("no greedy path converged (stayed the same, reaching the target, to the end)" if not ce else
+                 f"the greedy path stayed the same, reaching the target, to the end from episode {mean_sd(ce)} in "
+                 f"{seeds_text(len(ce), n)}")
+    if c["behaviour_success"]:
+        parts[-1] += (f"; the last {LAST} training episodes (ε-greedy) reached the target at a rate of "
+                      f"{mean_sd(c['behaviour_success'], 2)} (range {_range(c['behaviour_success'], 2)}), median "
+                      f"steps {mean_sd(c['behaviour_steps'])} against the min-energy path's "
+                      f"{c['oracle']['min_energy_steps']}.")
+    else:
+        parts[-1] += "."
     return " ".join(parts)
 
 
-def readme(name: str, rows: list[dict[str, Any]], result_dir: Path, runs: list[dict[str, Any]]) -> str:
+def comparison(c: dict[str, Any]) -> str:
+    """The paper's claims for this experiment against this condition's numbers."""
+    n, row, ind, paper = c["n"], c["row"], c["row"]["indicators"], c["paper"]
+    fs = [v for v in ind["frames"]["values"] if v is not None]
+    out = [f"**{_cap(c['label'])}**:"]
+    if paper:
+        earlier = sum(v < paper["frames"] for v in fs)
+        out.append(f"the paper's run found the target after {paper['frames']:,} frames; here first success in "
+                   f"{seeds_text(len(fs), n)}, {earlier} of them sooner than that.")
+    else:
+        out.append(f"the paper reports that the agent finds the target (no Table 3 numbers for this map); here "
+                   f"first success in {seeds_text(len(fs), n)}.")
+    conv = ind["episode"]["reached"]
+    most = max(c["episodes"])
+    if paper:
+        out.append(f"It converged at episode {paper['episode']:,}; here the greedy path converged in "
+                   f"{seeds_text(conv, n)}, and "
+                   + (f"no seed ran that many episodes within its budget (most: {most:,.0f})."
+                      if most < paper["episode"] else
+                      f"{sum(e >= paper['episode'] for e in c['episodes'])} of {n} seeds ran that many episodes."))
+    else:
+        out.append(f"It reports a converged path; here the greedy path converged in {seeds_text(conv, n)} "
+                   f"(episodes run: {mean_sd(c['episodes'])}, most {most:,.0f}).")
+    out.append(f"\"Converges to the optimal path\": the final greedy path is min-energy optimal in "
+               f"{seeds_text(row['optimal'], n)}"
+               + (f" and reaches the target at all in {row['greedy_reached']}." if row["greedy_reached"] else
+                  "; no greedy path reaches the target."))
+    if c["behaviour_success"]:
+        out.append(f"Read as the behaviour the paper's steps-per-episode figures plot (last {LAST} ε-greedy "
+                   f"episodes): success rate {mean_sd(c['behaviour_success'], 2)}, median steps "
+                   f"{mean_sd(c['behaviour_steps'])} against the optimum's {c['oracle']['min_energy_steps']}.")
+    dg = [v for v in row["final_discounted_gap"]["values"] if v is not None]
+    out.append(f"Against the agent's own objective (γ-discounted return): gap {mean_sd(dg, 3)} to the optimum's "
+               f"{c['oracle']['discounted_optimum']:.3f}.")
+    return " ".join(out)
+
+
+def _cap(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def _kind(png: str) -> str:
+    """A figure's kind from its file name (``analysis`` names them ``STEM__KIND.png``)."""
+    return png.removesuffix(".png").split("__")[-1]
+
+
+def _paper(p: dict | None, key: str) -> str:
+    return "—" if p is None else f"{p[key]:,}"
+
+
+def _first(fs: dict | None) -> str:
+    return "—" if fs is None else f"{fs['frames']:,} / {fs['seconds']:,.0f} s"
+
+
+def _gap(v: float | None, digits: int) -> str:
+    return "—" if v is None else f"{v:.{digits}f}"
+
+
+def map_text(c: dict[str, Any], terrain: Any) -> str:
+    lv = terrain.levels
+    o = c["oracle"]
+    return (f"{lv.shape[1]} × {lv.shape[0]} cells, levels {int(lv.min())} to {int(lv.max())}, "
+            f"{int((lv < 0).sum())} cells below sea level"
+            + (f", {len(terrain.perturbed)} perturbed" if terrain.perturbed else "")
+            + f"; start {list(terrain.start)} → target {list(terrain.goal)} (cells). The oracle's min-energy path: "
+            f"energy {o['min_energy']:g} in {o['min_energy_steps']} steps; its optimal γ-discounted return from the "
+            f"start: {o['discounted_optimum']:.3f}" + ("" if o.get("discounted_reaches_goal", True) else
+                                                       " (by a path that does not reach the target)") + ".")
+
+
+def readme(name: str, conds: list[dict[str, Any]], result_dir: Path, terrain: Any, build_cmd: str) -> str:
     meta = EXPERIMENTS.get(name, {"title": name, "paper": ""})
-    table = (result_dir / "table3.md").read_text()
-    figures = sorted(p.name for p in result_dir.glob("*.png"))
-    faithful = [r for r in rows if r["agent"] != "fast"]
-    fast = [r for r in rows if r["agent"] == "fast"]
-    lines = [f"# {meta['title']}", "",
-             f"**Paper:** {meta['paper']}", "",
-             "## Reproduce", "", "```bash",
-             f".venv/bin/python -m hopper_rl.run +exp={name}    # the paper's agent, 200k frames (~17 min)",
-             f".venv/bin/python -m hopper_rl.run -m +exp={name} agent=fast seed=0,1,2 hydra/launcher=parallel",
-             ".venv/bin/python -m analysis multirun/DATE/TIME                  # figures + table", "```", "",
-             "The numbers below were measured with (budgets cut to fit a shared 2-core CPU, see "
-             "[../README.md](../README.md)):", "", "```bash"]
-    for r in rows:
-        cmd = " ".join(r["commands"])
+    terrain_name = conds[0]["runs"][0]["summary"]["terrain"]
+    refs = paper_figs(terrain_name)
+    lines = [f"# {meta['title']}", "", f"**Paper:** {meta['paper']}", "",
+             f"**The map here:** {map_text(conds[0], terrain)}", "",
+             "**The paper's agent** (every `conf/exp/*.yaml` forces it): Table 2's Double DQN with a dueling head "
+             "and prioritized replay (`double_dueling` / `prioritized`), one rover from the fixed start.", "",
+             "## Commands", "",
+             "Every number below comes from the runs these commands made (one sweep each; its other experiments "
+             "are filed in their own folders), then `build.py`, which reads them with `python -m analysis` and "
+             "`experiments/protocol/readings.py`'s behaviour reading:", "", "```bash"]
+    for cmd in sorted({cmd for c in conds for cmd in c["commands"]}):
         lines.append(cmd)
-    lines += ["```", "", "## Measured here", "", table, ""]
-    for r in rows:
-        lines.append(f"- {describe(r)}")
-    lines += ["", "Per run (seed, frames, wall s, first success frames / s, converged episode, final greedy "
-              "energy vs the oracle's minimum):", "",
-              "| agent | seed | frames | wall s | first success | converged episode | greedy energy | oracle min |",
-              "|---|---|---|---|---|---|---|---|"]
-    for s in runs:
-        fs = s["first_success"]
-        g = s["greedy"]
-        lines.append(f"| {s['agent']} | {s['seed']} | {s['frames']} | {s['wall_seconds']:.0f} | "
-                     f"{_first(fs)} | "
-                     f"{s['converged_episode'] if s['converged_episode'] is not None else '—'} | "
-                     f"{g['energy'] if g['reached'] else 'not reached'} | {s['oracle']['min_energy']} |")
+    lines += [build_cmd, "```", "",
+              f"To rerun this experiment alone, give its sweep `+exp={name}` only: the vectorised engine's results "
+              "per seed do not depend on which agents share a group.", "",
+              "## Table 3's indicators", "",
+              "1: frames to the first training episode that reached the target; 2: its wall seconds; 3: the episode "
+              "from which the greedy path stayed the same, reaching the target, to the end. Mean ± sample sd over the "
+              "seeds that reached it; the paper's values: Table 3 (terrain B perturbed, one run each), \"—\" where it "
+              "gives none.", "",
+              "| condition | seeds | 1: frames to first success | paper | 2: seconds to first success | paper | "
+              "3: converged episode | paper |", "|---|---|---|---|---|---|---|---|"]
+    for c in conds:
+        ind, p = c["row"]["indicators"], c["paper"]
+        lines.append(f"| {c['label']} | {c['n']} | {indicator_cell(ind['frames'])} | {_paper(p, 'frames')} "
+                     f"| {indicator_cell(ind['seconds'])} | {_paper(p, 'seconds')} | "
+                     f"{indicator_cell(ind['episode'])} | {_paper(p, 'episode')} |")
+    agents = sorted({a for c in conds for a in c["vectorized_agents"]})
+    if agents:
+        lines += ["", f"Seconds are the wall time of a process that trained {', '.join(map(str, agents))} agents "
+                  "at once (the vectorised engine) on a shared 2-core CPU: not comparable with the paper's single "
+                  "run."]
+    lines += ["", "## Converged? Two readings, and both gaps", "",
+              f"Greedy: the final greedy path (ε = 0), the path the rover would fly. Behaviour: the last {LAST} "
+              "training episodes (ε-greedy), which is what the paper's steps-per-episode figures plot. Energy gap: "
+              "the greedy path's energy above the min-energy path (seeds whose path reaches the target); discounted "
+              "gap: the oracle's optimal γ-discounted return minus the greedy episode's (the objective the agent "
+              "optimises). The paper's figures show neither gap.", "",
+              "| condition | greedy path reaches target | min-energy optimal | greedy fails by | "
+              f"behaviour: success rate, last {LAST} | behaviour: median steps (optimum) | episodes | energy gap | "
+              "discounted gap |", "|---|---|---|---|---|---|---|---|---|"]
+    for c in conds:
+        row, n = c["row"], c["n"]
+        eg = [v for v in row["final_energy_gap"]["values"] if v is not None]
+        dg = [v for v in row["final_discounted_gap"]["values"] if v is not None]
+        eg_seeds = f" ({len(eg)} of {n})" if eg and len(eg) < n else ""
+        lines.append(f"| {c['label']} | {row['greedy_reached']} of {n} | {row['optimal']} of {n} | "
+                     f"{counts_text(c['fails'])} | {mean_sd(c['behaviour_success'], 2)} | "
+                     f"{mean_sd(c['behaviour_steps'])} ({c['oracle']['min_energy_steps']}) | "
+                     f"{mean_sd(c['episodes'])} | {mean_sd(eg, 2)}{eg_seeds} | "
+                     f"{mean_sd(dg, 3)} |")
+    lines += ["", "## In words", ""]
+    lines += [f"- {describe(c)}" for c in conds]
     lines += ["", "## Comparison with the paper", ""]
-    lines += comparison(name, faithful, fast)
+    lines += [f"- {comparison(c)}" for c in conds]
+    lines += ["", "## Per run", "",
+              "| condition | seed | frames | episodes | wall s | first success (frames / s) | converged episode | "
+              f"final greedy path | energy gap | discounted gap | behaviour: success, last {LAST} | "
+              "behaviour: median steps |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in conds:
+        for p in c["runs"]:
+            s, g = p["summary"], p["summary"]["greedy"]
+            path = (f"reaches, energy {g['energy']:g}, {g['steps']} steps" if g["reached"] else
+                    f"{p['failure']} after {g['steps']} steps")
+            conv = s["converged_episode"]
+            lines.append(f"| {c['label']} | {p['seed']} | {s['frames']:,} | {s['episodes']:,} | "
+                         f"{s['wall_seconds']:,.0f} | "
+                         f"{_first(s['first_success'])} | {'—' if conv is None else f'{conv:,}'} | {path} | "
+                         f"{_gap(p['energy_gap'], 2)} | {_gap(p['discounted_gap'], 3)} | "
+                         f"{_gap(p['behaviour_success'], 2)} | {_gap(p['behaviour_steps'], 0)} |")
     lines += ["", "## Figures", "",
-              "All in [`results/`](results/) (full report: [`results/report.md`](results/report.md)).", ""]
-    for f in figures:
-        lines.append(f"![{f}](results/{f})")
-        lines.append("")
+              "All in [`results/`](results/) (`python -m analysis`'s full report: "
+              "[`results/report.md`](results/report.md); every run's summary: "
+              "[`results/runs.json`](results/runs.json)).",
+              ""]
+    pngs = sorted(p.name for p in result_dir.glob("*.png"))
+    for c in [None, *conds]:
+        stem = "terrain_" if c is None else slug(c["row"]["condition"]) + "__"
+        order = list(FIGURE_TEXT)
+        mine = sorted((f for f in pngs if f.startswith(stem)),
+                      key=lambda f: (order.index(_kind(f)) if _kind(f) in order else len(order), f))
+        if c is not None:
+            lines += [f"### {_cap(c['label'])}", ""]
+        for f in mine:
+            caption, ref = FIGURE_TEXT.get(_kind(f), (_kind(f), None))
+            caption += f" (paper: {refs[ref]})" if ref and ref in refs else ""
+            if _kind(f) == "levels" and terrain.perturbed:
+                caption += f"; ☆: the {len(terrain.perturbed)} perturbed cells"
+            lines += [f"**{caption}.**", "", f"![{_kind(f)}](results/{f})", ""]
     return "\n".join(lines)
 
 
-def comparison(name: str, faithful: list[dict[str, Any]], fast: list[dict[str, Any]]) -> list[str]:
-    out = []
-    paper = PAPER_TABLE3.get(int(name[7])) if name.startswith("perturb") else None
-    for r in faithful:
-        budget = r["frames_run"]["mean"]
-        fs = r["indicators"]["frames"]
-        ce = r["indicators"]["episode"]
-        text = (f"- **The paper's agent** ({agent_label(r)}, Table 2 settings) ran {budget:.0f} frames here, "
-                f"{budget / 1000:.0f}k of the 200k the `exp` config gives it")
-        if paper:
-            text += f" and well short of the paper's first success at {paper['frames']:.0f} frames"
-        text += ". "
-        if fs["reached"]:
-            text += (f"It did reach the target once by chance during training (first success at "
-                     f"{fmt_stats(fs, 'frames')} frames), ")
-        else:
-            text += "No training episode reached the target, "
-        text += ("and its greedy path had not converged to a route to the target when the budget ran out: "
-                 "**not converged within this budget**. " if ce["reached"] == 0 else
-                 f"and its greedy path was the same from episode {fmt_stats(ce, 'episode')} to the end "
-                 f"({_gap_text(r)}); with so short a run that is \"converged\" by the definition only, not a "
-                 "settled policy. ")
-        fps = budget / max(r["wall_seconds"]["mean"], 1e-9)
-        text += (f"At {fps:.0f} frames/s on this shared CPU (the paper's i7 did ~475 frames/s by Table 3), the "
-                 "paper's budget was out of reach; `collector.total_frames=200000` (the default) is the "
-                 "run to make on a free machine. Whether it then converges is open: the prototype measured "
-                 "before this project found no stable route in 300 000 steps.")
-        out.append(text)
-    for r in fast:
-        ce = r["indicators"]["episode"]
-        text = (f"- **agent=fast** (not the paper's agent: 256 rovers from random starts, a Q table, γ = 1 with "
-                f"minus the energy as reward) reached the oracle's minimum energy in {r['optimal']} of "
-                f"{len(r['seeds'])} seeds within {fmt_stats(r['wall_seconds'], 'seconds')} s and "
-                f"{fmt_stats(r['frames_run'], 'frames')} frames. Its indicator 3 "
-                f"({fmt_stats(ce, 'episode')}) counts the episodes of all 256 rovers, and its indicators 1-2 "
-                "are reached in the first batch because some random start lies next to the target: neither "
-                "is comparable with the paper's single rover from the fixed start.")
-        if paper:
-            text += (f" For scale: the paper's single rover needed {paper['seconds']:.0f} s to its first success "
-                     f"and converged at episode {paper['episode']:.0f}.")
-        out.append(text)
-    return out
+def overview(conds: list[dict[str, Any]]) -> str:
+    """The table of experiments/README.md: one row per experiment and condition."""
+    lines = ["| experiment | condition | seeds | first success (frames) | paper | greedy path reaches target | "
+             f"min-energy optimal | greedy converged | behaviour: success, last {LAST} | median steps (optimum) | "
+             "episodes | discounted gap |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in conds:
+        row, n, p = c["row"], c["n"], c["paper"]
+        dg = [v for v in row["final_discounted_gap"]["values"] if v is not None]
+        lines.append(f"| [{c['experiment']}]({c['experiment']}/README.md) | {c['label']} | {n} | "
+                     f"{indicator_cell(row['indicators']['frames'])} | {_paper(p, 'frames')} | "
+                     f"{row['greedy_reached']} of {n} | {row['optimal']} of {n} | "
+                     f"{row['indicators']['episode']['reached']} of {n} | {mean_sd(c['behaviour_success'], 2)} | "
+                     f"{mean_sd(c['behaviour_steps'])} ({c['oracle']['min_energy_steps']}) | "
+                     f"{mean_sd(c['episodes'])} | {mean_sd(dg, 3)} |")
+    return "\n".join(lines)
+
+
+def replace_between(text: str, begin: str, end: str, new: str) -> str:
+    """``text`` with what lies between the ``begin`` and ``end`` marker lines replaced by ``new``."""
+    if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
+        raise SystemExit(f"error: experiments/README.md needs one '{begin}' line before one '{end}' line")
+    head, rest = text.split(begin, 1)
+    return head + begin + "\n" + new.rstrip("\n") + "\n" + end + rest.split(end, 1)[1]
+
+
+def experiment_conditions(name: str, result: dict[str, Any], commands: dict[str, str]) -> list[dict[str, Any]]:
+    """One entry per condition of an experiment (``analysis.report.report``'s rows, each with its own
+    runs and the commands of just those runs): the paper's agent first, by budget, then other agents."""
+    groups = result["collection"].groups()  # the analysis' label -> its runs; its rows carry the same labels
+    conds = []
+    for row in result["rows"]:
+        runs = groups[row["condition"]]
+        first = runs[0].summary
+        label = condition_label(first["agent"], first["replay"], runs[0].overrides)
+        conds.append(condition(name, label, runs, row, commands))
+    return sorted(conds, key=lambda c: (not c["paper_agent"], c["frames"]["mean"], c["label"]))
 
 
 def main() -> int:
@@ -193,49 +475,32 @@ def main() -> int:
     parser.add_argument("sweeps", nargs="+", type=Path)
     parser.add_argument("--staging", type=Path, default=Path("/tmp/hopper_experiments_staging"))
     args = parser.parse_args()
-    dirs, skipped = stage(args.sweeps, args.staging)
+    dirs, commands, skipped = stage(args.sweeps, args.staging)
     for s in skipped:
         print(f"skipped: {s}", file=sys.stderr)
-    for name, staged in sorted(dirs.items()):
+    build_cmd = "python experiments/build.py " + " ".join(f"multirun/{s.name}" for s in args.sweeps)
+    every: list[dict[str, Any]] = []
+    for name in sorted(dirs):
         out = EXP_DIR / name / "results"
         if out.exists():
             shutil.rmtree(out)
-        result = report(staged, out)
-        runs = [r.summary for r in result["collection"].runs]
-        runs.sort(key=lambda s: (s["agent"], s["seed"]))
-        rows = result["rows"]
-        for row in rows:
-            row["commands"] = sorted({_command(r) for r in result["collection"].runs
-                                      if r.summary["agent"] == row["agent"]})
+        result = report(dirs[name], out)
+        conds = experiment_conditions(name, result, commands)
+        runs_all = sorted((r.summary for r in result["collection"].runs), key=lambda s: (s["agent"], s["seed"]))
         (out / "runs.json").write_text(json.dumps(
-            [{k: v for k, v in s.items() if k != "run_name"} for s in runs], indent=1) + "\n")
-        (EXP_DIR / name / "README.md").write_text(readme(name, rows, out, runs))
-        print(f"{name}: {len(runs)} runs -> {EXP_DIR / name}")
+            [{k: v for k, v in s.items() if k != "run_name"} for s in runs_all], indent=1) + "\n")
+        terrain = make_terrain(result["collection"].runs[0].config.terrain)
+        (EXP_DIR / name / "README.md").write_text(readme(name, conds, out, terrain, build_cmd) + "\n")
+        every += conds
+        print(f"{name}: {len(runs_all)} runs, {len(conds)} condition(s) -> {EXP_DIR / name}")
+    readme_path = EXP_DIR / "README.md"
+    readme_path.write_text(replace_between(readme_path.read_text(), README_BEGIN, README_END, overview(every)))
     all_out = EXP_DIR / "results_all"
     if all_out.exists():
         shutil.rmtree(all_out)
     report(args.staging, all_out, figures=False)
     (all_out / "machine.txt").write_text(f"{platform.platform()} python {platform.python_version()}\n")
     return 0
-
-
-def _gap_text(row: dict[str, Any]) -> str:
-    gap = row["final_energy_gap"]
-    if gap["reached"] == 0:
-        return "a path that does not reach the target"
-    if gap["max"] < 1e-9:
-        return "the min-energy path"
-    spread = f" ± {gap['sd']:.2f}" if gap["reached"] > 1 else ""
-    return f"a path {gap['mean']:.2f}{spread} energy above the oracle's minimum, not the min-energy path"
-
-
-def _first(fs: dict | None) -> str:
-    return "—" if fs is None else f"{fs['frames']} / {fs['seconds']:.0f} s"
-
-
-def _command(run: Any) -> str:
-    overrides = [o for o in run.overrides if not o.startswith("seed=")]
-    return ".venv/bin/python -m hopper_rl.run -m " + " ".join(overrides) + " seed=... hydra/launcher=joblib"
 
 
 if __name__ == "__main__":
