@@ -25,6 +25,8 @@ from hopper_rl.errors import HopperError, exit_on_error
 PAPER_FIGS = {
     "discrete": {"levels": "Fig. 9", "terrain3d": "Fig. 9 (3-D)", "paths": "Fig. 10", "steps": "Figs. 11-12",
                  "qtarget": "Fig. 13"},
+    "discrete_paper": {"levels": "Fig. 9", "terrain3d": "Fig. 9 (3-D)", "paths": "Fig. 10", "steps": "Figs. 11-12",
+                       "qtarget": "Fig. 13"},  # the stand-in with Fig. 9's character: the same figures
     "A": {"levels": "Fig. 15 left", "terrain3d": "Fig. 14 left", "paths": "Fig. 16", "steps": "Fig. 19",
           "qtarget": "Fig. 18 left"},
     "B": {"levels": "Fig. 15 right", "terrain3d": "Fig. 14 right", "paths": "Fig. 17", "steps": "Fig. 20",

@@ -43,6 +43,8 @@ from hopper_rl.terrain import make_terrain  # noqa: E402
 PAPER_AGENT = ("double_dueling", "prioritized")  # Table 2's agent, what every conf/exp/*.yaml forces
 README_BEGIN = "<!-- build.py: results table, begin -->"
 README_END = "<!-- build.py: results table, end -->"
+SWEEPS_BEGIN = "<!-- build.py: sweeps, begin -->"
+SWEEPS_END = "<!-- build.py: sweeps, end -->"
 
 _DISCRETE_PAPER_TEXT = ("a 30 × 30 plateau map, start [2.5, 27.5] → target [26.5, 3.5]; the converged path has "
                         "48 steps mixing walks, rolls and hops (Fig. 10); steps per episode fall and settle "
@@ -203,7 +205,7 @@ def condition(name: str, label: str, runs: list[Any], table_row: dict[str, Any],
     for i, r in enumerate(runs):
         s = r.summary
         success, steps = behaviour(r.path)
-        per_run.append({"seed": r.seed, "summary": s, "failure": greedy_failure(s),
+        per_run.append({"seed": r.seed, "job": Path(r.path).name, "summary": s, "failure": greedy_failure(s),
                         "behaviour_success": success, "behaviour_steps": steps,
                         "energy_gap": table_row["final_energy_gap"]["values"][i],
                         "discounted_gap": table_row["final_discounted_gap"]["values"][i]})
@@ -295,6 +297,11 @@ def comparison(c: dict[str, Any]) -> str:
                f"{seeds_text(row['optimal'], n)}"
                + (f" and reaches the target at all in {row['greedy_reached']}." if row["greedy_reached"] else
                   "; no greedy path reaches the target."))
+    if c["experiment"].startswith("perturb"):
+        claim = _CHANGE[int(c["experiment"][7]) <= 2]
+        out.append(f"The paper's §4.2.2: {claim}; " + (
+            "that cannot be read here, since no greedy path reaches the target." if not row["greedy_reached"] else
+            "compare the paths figure below with terrainB's."))
     if c["behaviour_success"]:
         out.append(f"Read as the behaviour the paper's steps-per-episode figures plot (last {LAST} ε-greedy "
                    f"episodes): success rate {mean_sd(c['behaviour_success'], 2)}, median steps "
@@ -449,6 +456,53 @@ def overview(conds: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def sweeps_table(sweeps: list[Path], every: list[dict[str, Any]], commands: dict[str, str],
+                 skipped: list[str]) -> str:
+    """One row per sweep given to build.py: its command, what finished, the frames and the longest run."""
+    lines = ["| sweep | command | finished runs | experiments | frames per run | longest run, wall s | unfinished |",
+             "|---|---|---|---|---|---|---|"]
+    for sweep in sweeps:
+        mine = [(c["experiment"], p) for c in every for p in c["runs"] if p["job"].startswith(f"{sweep.name}-")]
+        cmds = sorted({commands[p["job"]] for _, p in mine})
+        frames = sorted({p["summary"]["frames"] for _, p in mine})
+        frames_text = (f"{frames[0]:,}" if len(frames) == 1 else f"{frames[0]:,}–{frames[-1]:,}") if frames else "—"
+        wall = max((p["summary"]["wall_seconds"] for _, p in mine), default=None)
+        lines.append(f"| `multirun/{sweep.name}` | {'<br>'.join(f'`{c}`' for c in cmds) or '—'} | {len(mine)} | "
+                     f"{', '.join(sorted({e for e, _ in mine})) or '—'} | {frames_text} | "
+                     f"{'—' if wall is None else f'{wall:,.0f}'} | "
+                     f"{sum(str(sweep) in s for s in skipped)} |")
+    return "\n".join(lines)
+
+
+def brief(every: list[dict[str, Any]]) -> str:
+    """A few lines per condition label across the experiments, every number summed from the rows."""
+    out = []
+    for label in sorted({c["label"] for c in every}, key=lambda lb: (not lb.startswith("the paper's"), lb)):
+        conds = [c for c in every if c["label"] == label]
+        n = sum(c["n"] for c in conds)
+        frames = sorted({f for c in conds for f in c["frames"]["values"]})
+        budget = f"{frames[0]:,.0f} frames each" if len(frames) == 1 else f"{frames[0]:,.0f}–{frames[-1]:,.0f} frames"
+        first = sum(c["row"]["indicators"]["frames"]["reached"] for c in conds)
+        per_exp = ", ".join(f"{c['experiment']} {c['row']['indicators']['frames']['reached']}/{c['n']}" for c in conds)
+        text = (f"- **{_cap(label)}** ({len(conds)} experiment{'s' if len(conds) != 1 else ''}, {n} runs, {budget}): "
+                f"first success in {first} of {n} runs ({per_exp}); the final greedy path reaches the target in "
+                f"{sum(c['row']['greedy_reached'] for c in conds)} of {n} and is min-energy optimal in "
+                f"{sum(c['row']['optimal'] for c in conds)}; it converged (stayed the same, reaching the target, to "
+                f"the end) in {sum(c['row']['indicators']['episode']['reached'] for c in conds)} of {n}.")
+        rates = [(c["experiment"], statistics.fmean(c["behaviour_success"])) for c in conds if c["behaviour_success"]]
+        if rates:
+            lo, hi = min(rates, key=lambda x: x[1]), max(rates, key=lambda x: x[1])
+            text += (f" Behaviour (last {LAST} ε-greedy episodes): mean success rate per experiment from "
+                     f"{lo[1]:.2f} ({lo[0]}) to {hi[1]:.2f} ({hi[0]}).")
+        papered = [(c, v) for c in conds if c["paper"] for v in c["row"]["indicators"]["frames"]["values"]]
+        if papered:
+            sooner = sum(v is not None and v < c["paper"]["frames"] for c, v in papered)
+            text += (f" On B + 1–4 %, {sooner} of {len(papered)} runs found the target sooner than the paper's run "
+                     "did (Table 3).")
+        out.append(text)
+    return "\n".join(out)
+
+
 def replace_between(text: str, begin: str, end: str, new: str) -> str:
     """``text`` with what lies between the ``begin`` and ``end`` marker lines replaced by ``new``."""
     if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
@@ -480,7 +534,8 @@ def main() -> int:
         print(f"skipped: {s}", file=sys.stderr)
     build_cmd = "python experiments/build.py " + " ".join(f"multirun/{s.name}" for s in args.sweeps)
     every: list[dict[str, Any]] = []
-    for name in sorted(dirs):
+    order = list(EXPERIMENTS)  # the paper's order, §4.1 to §4.2.2; any other experiment after them
+    for name in sorted(dirs, key=lambda n: (order.index(n) if n in order else len(order), n)):
         out = EXP_DIR / name / "results"
         if out.exists():
             shutil.rmtree(out)
@@ -494,7 +549,9 @@ def main() -> int:
         every += conds
         print(f"{name}: {len(runs_all)} runs, {len(conds)} condition(s) -> {EXP_DIR / name}")
     readme_path = EXP_DIR / "README.md"
-    readme_path.write_text(replace_between(readme_path.read_text(), README_BEGIN, README_END, overview(every)))
+    text = replace_between(readme_path.read_text(), README_BEGIN, README_END, overview(every) + "\n\n" + brief(every))
+    text = replace_between(text, SWEEPS_BEGIN, SWEEPS_END, sweeps_table(args.sweeps, every, commands, skipped))
+    readme_path.write_text(text)
     all_out = EXP_DIR / "results_all"
     if all_out.exists():
         shutil.rmtree(all_out)
