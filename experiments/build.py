@@ -221,6 +221,7 @@ def condition(name: str, label: str, runs: list[Any], table_row: dict[str, Any],
         "n": n, "seeds": [r.seed for r in runs], "runs": per_run, "row": table_row,
         "paper": PAPER_TABLE3.get(int(pct)) if pct else None,
         "commands": sorted({commands[Path(r.path).name] for r in runs}),
+        "sweeps": sorted({f"multirun/{_sweep_of(Path(r.path).name)}" for r in runs}),
         "frames": stats([float(s["frames"]) for s in summaries]),
         "episodes": [float(s["episodes"]) for s in summaries],
         "fails": fails,
@@ -228,6 +229,8 @@ def condition(name: str, label: str, runs: list[Any], table_row: dict[str, Any],
         "behaviour_steps": [p["behaviour_steps"] for p in per_run if p["behaviour_steps"] is not None],
         "oracle": summaries[0]["oracle"],
         "vectorized_agents": sorted(a for a in agents if a),
+        "setup": {"rovers": int(runs[0].config.env.num_envs), "starts": str(runs[0].config.env.start_mode),
+                  "gamma": float(runs[0].config.agent.gamma)},
     }
 
 
@@ -275,6 +278,11 @@ def comparison(c: dict[str, Any]) -> str:
     n, row, ind, paper = c["n"], c["row"], c["row"]["indicators"], c["paper"]
     fs = [v for v in ind["frames"]["values"] if v is not None]
     out = [f"**{_cap(c['label'])}**:"]
+    if not c["paper_agent"]:
+        su = c["setup"]
+        out.append(f"not the paper's agent ({su['rovers']} rover{'s' if su['rovers'] != 1 else ''}, "
+                   f"{su['starts']} starts, γ = {su['gamma']:g}); its episodes and frames count every rover's, so its "
+                   "indicators do not measure what the paper's single rover from the fixed start does.")
     if paper:
         earlier = sum(v < paper["frames"] for v in fs)
         out.append(f"the paper's run found the target after {paper['frames']:,} frames; here first success in "
@@ -312,8 +320,14 @@ def comparison(c: dict[str, Any]) -> str:
     return " ".join(out)
 
 
+def _sweep_of(staged: str) -> str:
+    """The sweep a staged job came from (``stage`` names it ``SWEEP-JOB``; Hydra's job names are numbers)."""
+    return staged.rsplit("-", 1)[0]
+
+
 def _cap(text: str) -> str:
-    return text[:1].upper() + text[1:]
+    """A label at the start of a sentence: "The paper's agent"; ``agent=fast`` stays as typed."""
+    return text[:1].upper() + text[1:] if text.startswith("the ") else text
 
 
 def _kind(png: str) -> str:
@@ -359,19 +373,23 @@ def readme(name: str, conds: list[dict[str, Any]], result_dir: Path, terrain: An
              "`experiments/protocol/readings.py`'s behaviour reading:", "", "```bash"]
     for cmd in sorted({cmd for c in conds for cmd in c["commands"]}):
         lines.append(cmd)
-    lines += [build_cmd, "```", "",
-              f"To rerun this experiment alone, give its sweep `+exp={name}` only: the vectorised engine's results "
-              "per seed do not depend on which agents share a group.", "",
+    lines += [build_cmd, "```", ""]
+    lines += [f"- {_cap(c['label'])}: {', '.join(f'`{s}`' for s in c['sweeps'])}" for c in conds]
+    lines += ["",
+              f"To rerun this experiment alone, give its sweep `+exp={name}` only: a sweep's jobs are independent "
+              "runs (in the vectorised engine too, results per seed do not depend on which agents share a group).",
+              "",
               "## Table 3's indicators", "",
               "1: frames to the first training episode that reached the target; 2: its wall seconds; 3: the episode "
               "from which the greedy path stayed the same, reaching the target, to the end. Mean ± sample sd over the "
               "seeds that reached it; the paper's values: Table 3 (terrain B perturbed, one run each), \"—\" where it "
               "gives none.", "",
-              "| condition | seeds | 1: frames to first success | paper | 2: seconds to first success | paper | "
-              "3: converged episode | paper |", "|---|---|---|---|---|---|---|---|"]
+              "| condition | sweep | seeds | 1: frames to first success | paper | 2: seconds to first success | "
+              "paper | 3: converged episode | paper |", "|---|---|---|---|---|---|---|---|---|"]
     for c in conds:
         ind, p = c["row"]["indicators"], c["paper"]
-        lines.append(f"| {c['label']} | {c['n']} | {indicator_cell(ind['frames'])} | {_paper(p, 'frames')} "
+        lines.append(f"| {c['label']} | {', '.join(c['sweeps'])} | {c['n']} | {indicator_cell(ind['frames'])} | "
+                     f"{_paper(p, 'frames')} "
                      f"| {indicator_cell(ind['seconds'])} | {_paper(p, 'seconds')} | "
                      f"{indicator_cell(ind['episode'])} | {_paper(p, 'episode')} |")
     agents = sorted({a for c in conds for a in c["vectorized_agents"]})

@@ -66,7 +66,8 @@ def _job(d: Path, overrides: list[str], seed: int, first: int | None, episodes: 
     """A finished job as the engine leaves it (summary with both gaps, episodes, evaluations)."""
     (d / ".hydra").mkdir(parents=True)
     OmegaConf.save(OmegaConf.create(overrides), d / ".hydra" / "overrides.yaml")
-    config = {"seed": seed, "terrain": {"perturb": {"percent": 0}}}
+    config = {"seed": seed, "terrain": {"perturb": {"percent": 0}}, "env": {"num_envs": 1, "start_mode": "fixed"},
+              "agent": {"gamma": 0.9}}
     OmegaConf.save(OmegaConf.create(config), d / ".hydra" / "config.yaml")
     frames = sum(s for s, _ in episodes)
     (d / "summary.json").write_text(json.dumps({
@@ -108,6 +109,7 @@ def test_one_experiment_at_two_budgets_is_two_conditions_each_with_its_own_comma
         "python -m hopper_rl.run -m +exp=terrainB seed=0,1 hydra/launcher=vectorized hydra.sweep.dir=multirun/short"]
     assert conds[1]["commands"] == ["python -m hopper_rl.run -m +exp=terrainB collector.total_frames=1000000 seed=0 "
                                     "hydra/launcher=vectorized hydra.sweep.dir=multirun/long"]
+    assert [c["sweeps"] for c in conds] == [["multirun/short"], ["multirun/long"]]
     # the behaviour reading (readings.py's): success rate and median steps of the last training episodes
     assert conds[0]["behaviour_success"] == [0.5, 0.0] and conds[0]["behaviour_steps"] == [525, 1000]
     text = build.describe(conds[0])
