@@ -394,7 +394,7 @@ def readme(name: str, conds: list[dict[str, Any]], result_dir: Path, terrain: An
                      f"{indicator_cell(ind['episode'])} | {_paper(p, 'episode')} |")
     agents = sorted({a for c in conds for a in c["vectorized_agents"]})
     if agents:
-        lines += ["", f"Seconds are the wall time of a process that trained {', '.join(map(str, agents))} agents "
+        lines += ["", f"Seconds are the wall time of a process that trained {' or '.join(map(str, agents))} agents "
                   "at once (the vectorised engine) on a shared 2-core CPU: not comparable with the paper's single "
                   "run."]
     lines += ["", "## Converged? Two readings, and both gaps", "",
@@ -508,7 +508,9 @@ def brief(every: list[dict[str, Any]]) -> str:
                 f"{sum(c['row']['optimal'] for c in conds)}; it converged (stayed the same, reaching the target, to "
                 f"the end) in {sum(c['row']['indicators']['episode']['reached'] for c in conds)} of {n}.")
         rates = [(c["experiment"], statistics.fmean(c["behaviour_success"])) for c in conds if c["behaviour_success"]]
-        if rates:
+        if len(rates) == 1:
+            text += f" Behaviour (last {LAST} ε-greedy episodes): mean success rate {rates[0][1]:.2f}."
+        elif rates:
             lo, hi = min(rates, key=lambda x: x[1]), max(rates, key=lambda x: x[1])
             text += (f" Behaviour (last {LAST} ε-greedy episodes): mean success rate per experiment from "
                      f"{lo[1]:.2f} ({lo[0]}) to {hi[1]:.2f} ({hi[0]}).")
