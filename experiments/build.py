@@ -471,6 +471,9 @@ def overview(conds: list[dict[str, Any]]) -> str:
                      f"{row['indicators']['episode']['reached']} of {n} | {mean_sd(c['behaviour_success'], 2)} | "
                      f"{mean_sd(c['behaviour_steps'])} ({c['oracle']['min_energy_steps']}) | "
                      f"{mean_sd(c['episodes'])} | {mean_sd(dg, 3)} |")
+    for name in EXPERIMENTS:  # an experiment whose sweep has not finished is said to be missing, not left out
+        if not any(c["experiment"] == name for c in conds):
+            lines.append(f"| {name} | no finished run in the sweeps given to build.py |" + " |" * 10)
     return "\n".join(lines)
 
 
