@@ -280,15 +280,15 @@ def comparison(c: dict[str, Any]) -> str:
     out = [f"**{_cap(c['label'])}**:"]
     if not c["paper_agent"]:
         su = c["setup"]
-        out.append(f"not the paper's agent ({su['rovers']} rover{'s' if su['rovers'] != 1 else ''}, "
+        out.append(f"Not the paper's agent ({su['rovers']} rover{'s' if su['rovers'] != 1 else ''}, "
                    f"{su['starts']} starts, γ = {su['gamma']:g}); its episodes and frames count every rover's, so its "
                    "indicators do not measure what the paper's single rover from the fixed start does.")
     if paper:
         earlier = sum(v < paper["frames"] for v in fs)
-        out.append(f"the paper's run found the target after {paper['frames']:,} frames; here first success in "
+        out.append(f"The paper's run found the target after {paper['frames']:,} frames; here first success in "
                    f"{seeds_text(len(fs), n)}, {earlier} of them sooner than that.")
     else:
-        out.append(f"the paper reports that the agent finds the target (no Table 3 numbers for this map); here "
+        out.append(f"The paper reports that the agent finds the target (no Table 3 numbers for this map); here "
                    f"first success in {seeds_text(len(fs), n)}.")
     conv = ind["episode"]["reached"]
     most = max(c["episodes"])
