@@ -543,7 +543,17 @@ def experiment_conditions(name: str, result: dict[str, Any], commands: dict[str,
         runs = groups[row["condition"]]
         first = runs[0].summary
         label = condition_label(first["agent"], first["replay"], runs[0].overrides)
+        seeds = [r.seed for r in runs]
+        twice = sorted({s for s in seeds if seeds.count(s) > 1})
+        if twice:  # one condition from two sweeps: its replicates would be counted twice as seeds
+            where = sorted({f"multirun/{_sweep_of(Path(r.path).name)}" for r in runs if r.seed in twice})
+            raise SystemExit(f"error: {name}: {label}: seed(s) {twice} in more than one sweep ({', '.join(where)}); "
+                             "give build.py one of them")
         conds.append(condition(name, label, runs, row, commands))
+    labels = [c["label"] for c in conds]
+    for c in conds:  # the same condition from two sweeps (kept apart by the analysis): name each by its sweep
+        if labels.count(c["label"]) > 1:
+            c["label"] += f" ({', '.join(c['sweeps'])})"
     return sorted(conds, key=lambda c: (not c["paper_agent"], c["frames"]["mean"], c["label"]))
 
 

@@ -62,7 +62,8 @@ def test_replace_between_rewrites_only_the_marked_part():
         build.replace_between("no markers", build.README_BEGIN, build.README_END, "new")
 
 
-def _job(d: Path, overrides: list[str], seed: int, first: int | None, episodes: list[tuple[int, int]]) -> None:
+def _job(d: Path, overrides: list[str], seed: int, first: int | None, episodes: list[tuple[int, int]],
+         agent: str = "double_dueling") -> None:
     """A finished job as the engine leaves it (summary with both gaps, episodes, evaluations)."""
     (d / ".hydra").mkdir(parents=True)
     OmegaConf.save(OmegaConf.create(overrides), d / ".hydra" / "overrides.yaml")
@@ -71,7 +72,7 @@ def _job(d: Path, overrides: list[str], seed: int, first: int | None, episodes: 
     OmegaConf.save(OmegaConf.create(config), d / ".hydra" / "config.yaml")
     frames = sum(s for s, _ in episodes)
     (d / "summary.json").write_text(json.dumps({
-        "terrain": "B", "agent": "double_dueling", "replay": "prioritized", "seed": seed, "frames": frames,
+        "terrain": "B", "agent": agent, "replay": "prioritized", "seed": seed, "frames": frames,
         "episodes": len(episodes), "wall_seconds": 10.0 + seed,
         "first_success": None if first is None else {"frames": first, "episode": 1, "seconds": 1.0},
         "converged_episode": None, "optimal": False,
@@ -83,13 +84,13 @@ def _job(d: Path, overrides: list[str], seed: int, first: int | None, episodes: 
     (d / "evals.csv").write_text("frames,reached,energy_gap\n1000,0,\n")
 
 
-def _sweep(root: Path, task: list[str], jobs: list[tuple[list[str], int, int | None, list[tuple[int, int]]]]) -> Path:
+def _sweep(root: Path, task: list[str], jobs: list[tuple]) -> Path:
     root.mkdir(parents=True)
     OmegaConf.save(OmegaConf.create({"hydra": {"overrides": {
         "hydra": ["hydra/launcher=vectorized", f"hydra.sweep.dir=/elsewhere/{root.name}", "hydra.mode=MULTIRUN"],
         "task": task}}}), root / "multirun.yaml")
-    for i, (overrides, seed, first, episodes) in enumerate(jobs):
-        _job(root / str(i), overrides, seed, first, episodes)
+    for i, job in enumerate(jobs):
+        _job(root / str(i), *job)
     return root
 
 
@@ -117,3 +118,21 @@ def test_one_experiment_at_two_budgets_is_two_conditions_each_with_its_own_comma
     assert "no final greedy path reaches the target: all 2 loop" in text
     assert "no greedy path converged" in text
     assert "gap 0.375 ± 0.177" in build.comparison(conds[0])  # discounted gaps 0.25 and 0.5
+
+
+def test_the_same_condition_from_two_sweeps_is_named_by_sweep_or_refused_when_its_seeds_would_count_twice(tmp_path):
+    a = _sweep(tmp_path / "a", ["+exp=terrainB", "seed=0"], [(["+exp=terrainB", "seed=0"], 0, None, [(1000, 0)])])
+    b = _sweep(tmp_path / "b", ["+exp=terrainB", "agent=double_dueling", "seed=0"],
+               [(["+exp=terrainB", "agent=double_dueling", "seed=0"], 0, None, [(1000, 0)])])
+    dirs, commands, _ = build.stage([a, b], tmp_path / "staging")
+    result = report(dirs["terrainB"], tmp_path / "out", figures=False)
+    assert sorted(c["label"] for c in build.experiment_conditions("terrainB", result, commands)) == [
+        "the paper's agent (multirun/a)", "the paper's agent (multirun/b)"]
+    # with a second agent in the input the analysis labels runs by their summaries' agent and replay,
+    # which puts both sweeps' seed 0 in one group: refused, not averaged as two seeds
+    c = _sweep(tmp_path / "c", ["+exp=terrainB", "agent=dqn", "seed=0"],
+               [(["+exp=terrainB", "agent=dqn", "seed=0"], 0, None, [(1000, 0)], "dqn")])
+    dirs, commands, _ = build.stage([a, b, c], tmp_path / "staging")
+    result = report(dirs["terrainB"], tmp_path / "out", figures=False)
+    with pytest.raises(SystemExit, match=r"seed\(s\) \[0\] in more than one sweep \(multirun/a, multirun/b\)"):
+        build.experiment_conditions("terrainB", result, commands)
