@@ -116,6 +116,19 @@ def _jobs(tmp_path: Path, seeds: list[int], *overrides: str, starts: list[str] |
     return jobs
 
 
+def _store_random_transitions(ln: Learners, rovers: Rovers, n: int, gen: torch.Generator) -> tuple:
+    """Store ``n`` random transitions per agent (cells of the 6 × 6 tiny map, any action); returns
+    the last one's ``(next cells, rewards, terminated, slot)``."""
+    k = len(rovers.offset)
+    for _ in range(n):
+        state = torch.randint(0, 36, (k,), generator=gen) + rovers.offset
+        action = torch.randint(0, 4, (k,), generator=gen)
+        nxt = rovers.next_state[state, action]
+        reward, term = rovers.reward[state, action], rovers.terminal[state, action]
+        slot = ln.replay.extend(rovers.obs[state], action, reward, rovers.obs[nxt], term)
+    return nxt, reward, term, slot
+
+
 # The batched engine's backward pass is hand-written (BatchedQNet.backward): every network shape,
 # combination, activation, loss reduction and optimiser it accepts is checked here against autograd
 # through TorchRL's DQNLoss on each agent's own network.
@@ -141,12 +154,7 @@ def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_
     rovers = Rovers(jobs)
     ln = Learners(jobs, rovers.obs.shape[1])
     gen = torch.Generator().manual_seed(3)
-    for _ in range(300):
-        state = torch.randint(0, 36, (3,), generator=gen) + rovers.offset
-        action = torch.randint(0, 4, (3,), generator=gen)
-        nxt = rovers.next_state[state, action]
-        ln.replay.extend(rovers.obs[state], action, rovers.reward[state, action], rovers.obs[nxt],
-                         rovers.terminal[state, action])
+    _store_random_transitions(ln, rovers, 300, gen)
     if ln.replay.sampler is not None:  # non-uniform priorities, so the importance weights matter
         ln.replay.sampler.update_priority(torch.arange(300).expand(3, 300), torch.rand(3, 300, generator=gen))
     uniform = torch.rand(3, ln.batch_size, generator=gen)
@@ -190,12 +198,7 @@ def test_the_collected_frame_riding_along_gets_its_td_target_under_the_pre_updat
     rovers = Rovers(jobs)
     ln = Learners(jobs, rovers.obs.shape[1])
     gen = torch.Generator().manual_seed(5)
-    for _ in range(200):
-        state = torch.randint(0, 36, (2,), generator=gen) + rovers.offset
-        action = torch.randint(0, 4, (2,), generator=gen)
-        nxt = rovers.next_state[state, action]
-        reward, term = rovers.reward[state, action], rovers.terminal[state, action]
-        slot = ln.replay.extend(rovers.obs[state], action, reward, rovers.obs[nxt], term)
+    nxt, reward, term, slot = _store_random_transitions(ln, rovers, 200, gen)
     expected = ln.td_target(reward[:, None], rovers.obs[nxt].unsqueeze(1), term[:, None].float()).squeeze(1)
     before = ln.net.flat.detach().clone()
     y = ln.learn(torch.rand(2, ln.batch_size, generator=gen), slot)

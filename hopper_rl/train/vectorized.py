@@ -67,7 +67,7 @@ from hopper_rl.agents.loss import OPTIMIZERS
 from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.agents.segment_sampler import BatchedSegmentSampler
 from hopper_rl.agents.warm_start import warm_start
-from hopper_rl.config import CONFIG_DIR
+from hopper_rl.config import CONFIG_DIR, DERIVED_KEYS
 from hopper_rl.env import make_env
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
@@ -148,13 +148,13 @@ def hand_set_torchrl_nodes(cfg: DictConfig) -> list[str]:
     those nodes are derived from, so a node set by hand (``+agent.torchrl.optimizer.rmsprop.
     weight_decay=...``) would be ignored here: refused instead, by name."""
     replay_file = Path(CONFIG_DIR) / "replay" / f"{cfg.replay.kind}.yaml"
-    shipped_replay = OmegaConf.load(replay_file) if replay_file.is_file() else OmegaConf.create()
-    shipped = {"agent.torchrl": OmegaConf.load(Path(CONFIG_DIR) / "agent" / "torchrl" / "dqn.yaml"),
-               "replay.torchrl": shipped_replay.get("torchrl"), "replay.samplers": shipped_replay.get("samplers")}
+    agent_nodes = OmegaConf.load(Path(CONFIG_DIR) / "agent" / "torchrl" / "dqn.yaml")
+    shipped = {"agent": OmegaConf.create({"torchrl": agent_nodes}),  # agent/*.yaml pull it in as agent.torchrl
+               "replay": OmegaConf.load(replay_file) if replay_file.is_file() else OmegaConf.create()}
     changed = []
-    for key, ref in shipped.items():
+    for key in DERIVED_KEYS:
         group, name = key.split(".")
-        node = cfg[group].get(name)
+        node, ref = cfg[group].get(name), shipped[group].get(name)
         as_set = None if node is None else OmegaConf.to_container(node, resolve=False)
         if as_set != (None if ref is None else OmegaConf.to_container(ref, resolve=False)):
             changed.append(f"{key} set by hand (this engine reads the keys it is derived from)")
