@@ -12,12 +12,13 @@ import pytest
 import torch
 from conftest import run_module
 from helpers import TINY, compose_cfg
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet
-from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet
+from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet, BatchedReplay
 from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.env import make_env
 from hopper_rl.train.inputs import prepare
@@ -89,6 +90,33 @@ def test_batched_sampler_new_entries_get_the_largest_priority_seen_like_torchrl(
     assert mine.priority[1, 10].item() == 1.0
 
 
+def test_replay_prewriting_the_next_slots_priority_leaves_the_sampler_as_extend_would():
+    # BatchedReplay.update_priority also writes the default priority of the slot the next store
+    # fills (and that store then skips the sampler): after every store the sampler must hold
+    # exactly what the plain sequence (update, then extend at the store) gives; the plain sampler is
+    # TorchRL's PrioritizedSampler per agent (tests above). Capacity 12 wraps around; updates raise
+    # the largest priority and sometimes hit the slot the next store fills.
+    gen = torch.Generator().manual_seed(2)
+    replay = BatchedReplay(2, 12, 3, 4, BatchedPrioritizedSampler(2, 12, alpha=0.7, beta=0.4, eps=1e-6, block=4))
+    plain = BatchedPrioritizedSampler(2, 12, alpha=0.7, beta=0.4, eps=1e-6, block=4)
+    prewritten = 0
+    for t in range(40):
+        slot = replay.store(torch.rand(2, replay.width, generator=gen))
+        plain.extend(slot)
+        mine, theirs = replay.sampler.state_dict(), plain.state_dict()
+        for key, value in theirs.items():
+            assert torch.equal(mine[key], value), (t, key)
+        if t >= 2 and t % 3:
+            index = torch.randint(0, min(t + 1, 12), (2, 5), generator=gen)
+            if t % 5 == 0:
+                index[:, 0] = replay.cursor  # the slot the next store fills was sampled
+            priority = torch.rand(2, 5, generator=gen) * (1 + t / 10)
+            replay.update_priority(index, priority)
+            plain.update_priority(index, priority)
+            prewritten += replay.prewritten is not None
+    assert prewritten == 25
+
+
 # -- the batched network and one update against TorchRL's DQNLoss --------------------------------
 @pytest.mark.parametrize("agent", ["dqn", "double_dueling"])
 def test_batched_net_is_k_single_networks(agent):
@@ -125,7 +153,7 @@ def _store_random_transitions(ln: Learners, rovers: Rovers, n: int, gen: torch.G
         action = torch.randint(0, 4, (k,), generator=gen)
         nxt = rovers.next_state[state, action]
         reward, term = rovers.reward[state, action], rovers.terminal[state, action]
-        slot = ln.replay.extend(rovers.obs[state], action, reward, rovers.obs[nxt], term)
+        slot, _, _ = ln.store(state * 4 + action, action)
     return nxt, reward, term, slot
 
 
@@ -152,7 +180,7 @@ def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_
     # on that agent's own network: same loss, same new weights, same priorities.
     jobs = _jobs(tmp_path, [0, 1, 2], *overrides)
     rovers = Rovers(jobs)
-    ln = Learners(jobs, rovers.obs.shape[1])
+    ln = Learners(jobs, rovers)
     gen = torch.Generator().manual_seed(3)
     _store_random_transitions(ln, rovers, 300, gen)
     if ln.replay.sampler is not None:  # non-uniform priorities, so the importance weights matter
@@ -169,7 +197,7 @@ def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_
         actor = make_actor(qnet, make_env(jobs[k].cfg.env, jobs[k].inputs.terrain).action_spec_unbatched)
         loss_fn, _ = make_loss(a, actor)
         optim = make_optimizer(a, loss_fn)
-        ended = batch["terminated"][k][:, None] > 0.5  # stored as 0/1 floats
+        ended = batch["discount"][k][:, None] == 0  # stored as γ (1 - terminated), γ = 0.9
         td = TensorDict({
             "observation": batch["obs"][k], "action": batch["action"][k],
             "next": {"observation": batch["next_obs"][k], "reward": batch["reward"][k][:, None],
@@ -196,10 +224,12 @@ def test_the_collected_frame_riding_along_gets_its_td_target_under_the_pre_updat
     # from the minibatch's target pass: it must equal td_target() of that transition before the update
     jobs = _jobs(tmp_path, [0, 1], *overrides)
     rovers = Rovers(jobs)
-    ln = Learners(jobs, rovers.obs.shape[1])
+    ln = Learners(jobs, rovers)
     gen = torch.Generator().manual_seed(5)
     nxt, reward, term, slot = _store_random_transitions(ln, rovers, 200, gen)
-    expected = ln.td_target(reward[:, None], rovers.obs[nxt].unsqueeze(1), term[:, None].float()).squeeze(1)
+    discount = ln.gamma * (~term[:, None]).float()
+    expected = ln.td_target(reward[:, None], rovers.obs[nxt].unsqueeze(1), nxt[:, None], discount)
+    expected = expected.squeeze(1)
     before = ln.net.flat.detach().clone()
     y = ln.learn(torch.rand(2, ln.batch_size, generator=gen), slot)
     assert not torch.equal(ln.net.flat.detach(), before)  # an update happened
@@ -207,10 +237,79 @@ def test_the_collected_frame_riding_along_gets_its_td_target_under_the_pre_updat
     assert ln.learn(torch.rand(2, ln.batch_size, generator=gen), None) is None
 
 
+@pytest.mark.parametrize("slip", [0.0, 0.5])
+def test_a_stored_frame_is_the_torchrl_environments_transition(tmp_path, slip):
+    # Learners.store looks every move's replay row up in a table built once: each stored field must
+    # be what the TorchRL environment gives for that cell and executed action (observation, reward,
+    # next observation and cell, γ (1 - terminated)), with the action the agent chose.
+    jobs = _jobs(tmp_path, [0, 1], f"env.slip={slip}")
+    rovers = Rovers(jobs)
+    ln = Learners(jobs, rovers)
+    envs = [make_env(OmegaConf.merge(j.cfg.env, {"slip": 0.0}), j.inputs.terrain) for j in jobs]  # the reference
+    gen = torch.Generator().manual_seed(4)
+    slipped = 0
+    for _ in range(40):
+        chosen = torch.randint(0, 4, (2,), generator=gen)
+        before = rovers.state.clone()
+        nxt, reward, term, _, _, moves = rovers.step(chosen, torch.rand(2, 2, generator=gen))
+        executed = moves - before * 4
+        slipped += int((executed != chosen).sum())
+        slot, next_obs, discount = ln.store(moves, chosen)
+        row = ln.replay.view(ln.replay.data[:, slot])
+        for k, env in enumerate(envs):
+            local = before[k: k + 1] - rovers.offset[k]
+            env.reset(restore={"state": local, "steps": torch.zeros(1, dtype=torch.int64)})
+            out = env.step(TensorDict({"action": executed[k: k + 1]}, [1]))["next"]
+            assert torch.equal(row["obs"][k], env.observations[int(local)])
+            assert int(row["action"][k]) == int(chosen[k])
+            assert float(row["reward"][k]) == float(out["reward"])
+            assert torch.equal(row["next_obs"][k], out["observation"][0])
+            assert torch.equal(next_obs[k], row["next_obs"][k])
+            next_local = env.terrain.index(tuple(out["cell"][0].tolist()))
+            assert int(row["next_cell"][k]) == int(nxt[k]) == next_local + int(rovers.offset[k])
+            gamma = 0.0 if bool(out["terminated"]) else 0.9
+            assert float(row["discount"][k]) == float(discount[k]) == pytest.approx(gamma)
+            assert bool(term[k]) == bool(out["terminated"])
+        rovers.state = torch.where(term, rovers.start, nxt)
+    assert (slipped > 0) == (slip > 0)  # with slip, executed moves did differ from the chosen ones
+
+
+@pytest.mark.parametrize("agent", ["agent=double_dueling", "agent=dqn"])
+def test_td_targets_come_from_the_target_network_of_the_time(tmp_path, agent):
+    # The engine looks Q_target(s', .) up in a table of every cell, refreshed at each hard update:
+    # across several hard updates, every TD target must equal r + γ (1 - terminated) Q_target(s', a*)
+    # through each agent's own TorchRL network with the target's weights of the time (a* from the
+    # online network for Double DQN, from the target's for DQN).
+    jobs = _jobs(tmp_path, [0, 1], agent, "agent.target_update_interval=2")
+    rovers = Rovers(jobs)
+    ln = Learners(jobs, rovers)
+    gen = torch.Generator().manual_seed(6)
+    _store_random_transitions(ln, rovers, 100, gen)
+    levels = count_height_levels(jobs[0].inputs.terrain.levels)
+    targets_seen = []
+    for _ in range(6):
+        cells = torch.randint(0, 36, (2, 5), generator=gen) + rovers.offset[:, None]
+        reward, discount = torch.rand(2, 5, generator=gen), (torch.rand(2, 5, generator=gen) > 0.3) * 0.9
+        y = ln.td_target(reward, rovers.obs[cells], cells, discount)
+        for k in range(2):
+            online, target = (make_qnet(jobs[k].cfg.agent, 8, height_levels=levels) for _ in range(2))
+            online.load_state_dict(ln.net.state_dict_of(k))
+            target.load_state_dict(ln.target.state_dict_of(k))
+            with torch.no_grad():
+                q_t = target(rovers.obs[cells[k]])
+                chooser = online(rovers.obs[cells[k]]) if ln.double else q_t
+            best = q_t.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
+            assert torch.allclose(y[k], reward[k] + discount[k] * best, atol=1e-5)
+        targets_seen.append(ln.target.flat.detach().clone())
+        ln.learn(torch.rand(2, ln.batch_size, generator=gen), None)
+    assert len({tuple(t.tolist()) for t in targets_seen}) == 3  # three target networks were checked
+
+
 def test_the_hand_written_rmsprop_step_is_torch_optims_bit_for_bit(tmp_path):
     # Learners steps RMSProp by hand (no torch.optim step() wrapper): the same weights and the same
     # optimiser state_dict as torch.optim.RMSprop over a copy of the flat parameter, step after step.
-    ln = Learners(_jobs(tmp_path, [0, 1]), 8)
+    jobs = _jobs(tmp_path, [0, 1])
+    ln = Learners(jobs, Rovers(jobs))
     assert ln.hand_rmsprop
     twin = torch.nn.Parameter(ln.net.flat.detach().clone())
     reference = torch.optim.RMSprop([twin], lr=float(ln.optim.param_groups[0]["lr"]))
@@ -227,7 +326,8 @@ def test_the_hand_written_rmsprop_step_is_torch_optims_bit_for_bit(tmp_path):
     assert mine["state"].keys() == theirs["state"].keys() == {0}
     for key, value in theirs["state"][0].items():
         assert torch.equal(mine["state"][0][key], value), key
-    assert not Learners(_jobs(tmp_path, [0], "agent.optimizer=adam"), 8).hand_rmsprop
+    adam = _jobs(tmp_path, [0], "agent.optimizer=adam")
+    assert not Learners(adam, Rovers(adam)).hand_rmsprop
 
 
 # -- determinism, independence, K-invariance ------------------------------------------------------

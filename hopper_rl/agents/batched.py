@@ -215,46 +215,67 @@ class BatchedReplay:
     """K replay memories of ``capacity`` transitions each, one row per agent, written in lockstep
     (every agent stores one transition per frame, so one write cursor serves all).
 
-    A transition is one row of ``2 * obs_dim + 3`` floats: observation, action, reward, next
-    observation, terminated; a minibatch for all K agents is then one gather (separate tensors per
-    field cost one gather each, plus observation look-ups). ``sampler`` is a
-    :class:`BatchedPrioritizedSampler` or ``None`` (uniform), so :func:`hopper_rl.agents.anneal_beta`
-    works on this object as on a TorchRL buffer."""
+    A transition is one row of ``2 * obs_dim + 4`` floats (:meth:`rows`): observation, action,
+    reward, next observation, next cell (the caller's cell index, exact as a float below 2**24:
+    what a table of target values is looked up by) and discount ``γ (1 - terminated)``. A
+    minibatch for all K agents is then one gather (separate tensors per field cost one gather
+    each, plus observation look-ups), and since a move's row depends only on the cell and the
+    action, callers can build every row once and store one per frame (:meth:`store`). ``sampler``
+    is a :class:`BatchedPrioritizedSampler` or ``None`` (uniform), so
+    :func:`hopper_rl.agents.anneal_beta` works on this object as on a TorchRL buffer."""
 
     def __init__(self, num_agents: int, capacity: int, obs_dim: int, batch_size: int,
                  sampler: BatchedPrioritizedSampler | None = None) -> None:
         self.capacity, self.batch_size, self.sampler = int(capacity), int(batch_size), sampler
         self.obs_dim = d = int(obs_dim)
-        self.width = 2 * d + 3
+        self.width = 2 * d + 4
+        self.action_column, self.next_obs_columns = d, slice(d + 2, 2 * d + 2)
         self.data = torch.zeros(num_agents, self.capacity, self.width)
         self.cursor = 0
         self.size = 0
+        self.prewritten: int | None = None  # the slot whose priority update_priority already wrote
 
     def __len__(self) -> int:
         return self.size
 
-    def extend(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor, next_obs: torch.Tensor,
-               terminated: torch.Tensor) -> int:
-        """Store one transition per agent (``obs``/``next_obs`` ``[K, D]``, the rest ``[K]``); returns the slot."""
-        slot, d = self.cursor, self.obs_dim
-        row = self.data[:, slot]
-        row[:, :d] = obs
-        row[:, d] = action
-        row[:, d + 1] = reward
-        row[:, d + 2: 2 * d + 2] = next_obs
-        row[:, -1] = terminated
+    def rows(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor, next_obs: torch.Tensor,
+             next_cell: torch.Tensor, discount: torch.Tensor) -> torch.Tensor:
+        """Transitions as rows ``[n, width]``: ``obs``/``next_obs`` ``[n, D]``, the rest ``[n]``."""
+        columns = [obs, action[:, None], reward[:, None], next_obs, next_cell[:, None], discount[:, None]]
+        return torch.cat([c.to(torch.float32) for c in columns], 1)
+
+    def view(self, rows: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The fields of rows ``[..., width]`` (views; ``action`` and ``next_cell`` as long)."""
+        d = self.obs_dim
+        return {"obs": rows[..., :d], "action": rows[..., d].long(), "reward": rows[..., d + 1],
+                "next_obs": rows[..., self.next_obs_columns], "next_cell": rows[..., 2 * d + 2].long(),
+                "discount": rows[..., -1]}
+
+    def store(self, row: torch.Tensor) -> int:
+        """Store one transition per agent (``row [K, width]``, from :meth:`rows`); returns the slot."""
+        slot = self.cursor
+        self.data[:, slot] = row
         self.cursor = (slot + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
-        if self.sampler is not None:
+        if self.sampler is not None and self.prewritten != slot:
             self.sampler.extend(slot)
+        self.prewritten = None
         return slot
+
+    def update_priority(self, index: torch.Tensor, priority: torch.Tensor) -> None:
+        """New raw priorities ``[K, n]`` at ``index`` (a learning step's |TD errors|), and the
+        default priority of the slot the next :meth:`store` writes: nothing samples in between and
+        the largest priority cannot change before it, so that is what the store would set, and
+        writing it here costs one block refresh instead of a second one there."""
+        self.sampler.update_priority(index, priority, then_extend=self.cursor)
+        self.prewritten = self.cursor
 
     def sample(self, uniform: torch.Tensor, extra_slot: int | None = None
                ) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor | None]:
         """One minibatch per agent from ``uniform`` ``[K, B]`` draws in [0, 1) (each agent's own):
-        ``(index [K, B], batch, importance weights [K, B] or None)``; ``batch["terminated"]`` is
-        0/1 floats (what the TD target multiplies by). With ``extra_slot``, the batch's fields have
-        B + 1 rows, the last one that slot's transition (not a draw: not in ``index`` or the weights)."""
+        ``(index [K, B], batch, importance weights [K, B] or None)``, ``batch`` as :meth:`view`
+        gives it. With ``extra_slot``, the batch's fields have B + 1 rows, the last one that slot's
+        transition (not a draw: not in ``index`` or the weights)."""
         if self.sampler is None:
             index = (uniform * self.size).long().clamp_(max=self.size - 1)
             weight = None
@@ -263,9 +284,7 @@ class BatchedReplay:
             weight = info["priority_weight"]
         rows_at = index if extra_slot is None else torch.cat([index, index.new_full((len(index), 1), extra_slot)], 1)
         rows = self.data.gather(1, rows_at.unsqueeze(-1).expand(-1, -1, self.width))
-        d = self.obs_dim
-        batch = {"obs": rows[..., :d], "action": rows[..., d].long(), "reward": rows[..., d + 1],
-                 "next_obs": rows[..., d + 2: 2 * d + 2], "terminated": rows[..., -1]}  # 0/1 floats
+        batch = self.view(rows)
         return index, batch, weight
 
 
@@ -305,6 +324,7 @@ class BatchedPrioritizedSampler(Sampler):
         self.max_priority = torch.ones(k, dtype=torch.float64)  # raw; TorchRL's default before any update
         self.rows = torch.arange(k)
         self.first_block = self.rows[:, None] * self.blocks  # agent k's blocks start here in the flat view
+        self.inf = torch.tensor(torch.inf, dtype=torch.float64)  # a tensor: no scalar wrapping per call
 
     def state_dict(self) -> dict[str, Any]:
         return {"priority": self.priority.clone(), "block_sum": self.block_sum.clone(),
@@ -335,7 +355,7 @@ class BatchedPrioritizedSampler(Sampler):
         """Recompute the sums and minima of the blocks holding ``index`` ([K, n] entry indices)."""
         blk = index // self.block
         rows = self._blocks_of(blk)
-        written = torch.where(rows > 0, rows, torch.inf)  # unwritten (zero) entries are no minimum
+        written = torch.where(rows > 0, rows, self.inf)  # unwritten (zero) entries are no minimum
         # duplicate blocks in a row get the same value, so the scatter order does not matter
         self.block_sum.scatter_(1, blk, rows.sum(-1))
         self.block_min.scatter_(1, blk, written.amin(-1))
@@ -346,13 +366,19 @@ class BatchedPrioritizedSampler(Sampler):
         b = index // self.block
         rows = self.priority[:, b * self.block: (b + 1) * self.block]
         self.block_sum[:, b] = rows.sum(-1)
-        self.block_min[:, b] = torch.where(rows > 0, rows, torch.inf).amin(-1)
+        self.block_min[:, b] = torch.where(rows > 0, rows, self.inf).amin(-1)
 
-    def update_priority(self, index: torch.Tensor, priority: torch.Tensor, *, storage: Any = None) -> None:
-        """Set raw priorities ``priority [K, n]`` at ``index [K, n]`` (agent k's row only)."""
+    def update_priority(self, index: torch.Tensor, priority: torch.Tensor, *, storage: Any = None,
+                        then_extend: int | None = None) -> None:
+        """Set raw priorities ``priority [K, n]`` at ``index [K, n]`` (agent k's row only). With
+        ``then_extend``, then do what ``extend(then_extend)`` does (the default priority, i.e. the
+        largest raw priority after this update, at that slot), in the same block refresh."""
         priority = priority.detach().to(torch.float64)
         self.max_priority = torch.maximum(self.max_priority, priority.amax(1))
         self.priority.scatter_(1, index, (priority + self.eps).pow(self.alpha))
+        if then_extend is not None:  # after the scatter: a slot both sampled and next written ends as extend leaves it
+            self.priority[:, then_extend] = (self.max_priority + self.eps).pow(self.alpha)
+            index = torch.cat([index, index.new_full((self.num_agents, 1), then_extend)], 1)
         self._refresh(index)
 
     # -- sampling --------------------------------------------------------------------------------

@@ -218,7 +218,7 @@ class Rovers:
         self.terminal = torch.cat([torch.as_tensor(x.terminal) for x in t])
         self.goal_hit = torch.cat([torch.as_tensor(x.reached_goal) for x in t])
         self.flat_next, self.flat_reward = self.next_state.reshape(-1), self.reward.reshape(-1)
-        self.flat_terminal, self.flat_goal = self.terminal.reshape(-1), self.goal_hit.reshape(-1)
+        self.flat_terminal, self.flat_success = self.terminal.reshape(-1), (self.terminal & self.goal_hit).reshape(-1)
         self.obs = torch.cat([e.observations for e in self.envs])
         self.start = torch.tensor([e.terrain.index(e.terrain.start) for e in self.envs]) + self.offset
         self.random_start = torch.tensor([e.start_mode == "random" for e in self.envs])
@@ -250,22 +250,24 @@ class Rovers:
         return torch.where(slips, (action + shift) % 4, action)
 
     def step(self, action: torch.Tensor, slip_uniform: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
-        """One step of every rover; ``slip_uniform [K, 2]`` (with ``env.slip > 0``) draws the slips."""
+        """One step of every rover: ``(next cells, rewards, terminated, reached the goal, done,
+        moves)``, ``moves`` the executed moves' rows ``cell * 4 + action`` of the flat tables;
+        ``slip_uniform [K, 2]`` (with ``env.slip > 0``) draws the slips."""
         if self.slips:
             action = self.executed(action, slip_uniform)
-        at = self.state * NUM_ACTIONS + action  # one flat index for the four [cells * actions] tables
+        at = torch.add(action, self.state, alpha=NUM_ACTIONS)  # one flat index for the [cells * actions] tables
         nxt, reward = self.flat_next.index_select(0, at), self.flat_reward.index_select(0, at)
-        term, goal = self.flat_terminal.index_select(0, at), self.flat_goal.index_select(0, at)
+        term, success = self.flat_terminal.index_select(0, at), self.flat_success.index_select(0, at)
         self.steps += 1
-        truncated = (self.steps >= self.max_steps) & ~term
-        return nxt, reward, term, goal, term | truncated
+        return nxt, reward, term, success, term | (self.steps >= self.max_steps), at  # done: ended or truncated
 
 
 class Learners:
     """The K agents' learning state: networks, optimiser, replay memories, ε and counters."""
 
-    def __init__(self, jobs: list[Job], obs_dim: int) -> None:
+    def __init__(self, jobs: list[Job], rovers: Rovers) -> None:
         cfg = jobs[0].cfg
+        obs_dim = rovers.obs.shape[1]
         a, r = cfg.agent, cfg.replay
         nets, targets = [], []
         for j in jobs:  # agent k's initial weights: what make_qnet gives under its own seed
@@ -304,6 +306,25 @@ class Learners:
             kind = BatchedSegmentSampler if segments else BatchedPrioritizedSampler
             sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
         self.replay = BatchedReplay(k, int(r.size), obs_dim, self.batch_size, sampler)
+        # every move's replay row (cell * 4 + action, Rovers' flat order), so storing a frame is one
+        # look-up and one write instead of a write per field
+        discount = self.gamma * (1.0 - rovers.flat_terminal.float())  # TD target: r + discount * Q_target(s', a*)
+        self.transitions = self.replay.rows(
+            rovers.obs.repeat_interleave(NUM_ACTIONS, 0), torch.arange(NUM_ACTIONS).repeat(len(rovers.obs)),
+            rovers.flat_reward, rovers.obs[rovers.flat_next], rovers.flat_next, discount)
+        self.slips = rovers.slips
+        # The target network changes only every target_update_interval updates, and a transition's
+        # next observation is a function of its next cell: so Q_target(s', .) is looked up in a
+        # table of every cell's target values, recomputed at each hard update (one forward over
+        # all cells every 300 updates for the paper) instead of a forward pass over the minibatch's
+        # next states at every update. The rows of a batched forward do not depend on which other
+        # rows are in the batch, so the values are the same as the per-batch pass gave.
+        if int(rovers.obs.shape[0]) >= 2**24:
+            raise HopperError("a vectorised group holds at most 2**24 cells in all (stored as float32)")
+        self.cell_obs = rovers.eval_obs  # [K, cells (padded), D]
+        self.cell_agent = torch.cat([torch.full((e.observations.shape[0],), k) for k, e in enumerate(rovers.envs)])
+        self.cell_local = torch.cat([torch.arange(e.observations.shape[0]) for e in rovers.envs])
+        self.refresh_target_table()
         self.eps_init = torch.tensor(float(a.eps_init), dtype=torch.float32)
         self.eps_end = torch.tensor(float(a.eps_end), dtype=torch.float32)
         self.eps_delta = (self.eps_init - self.eps_end) / int(a.eps_anneal_steps)  # as EGreedyModule.step
@@ -320,14 +341,33 @@ class Learners:
         greedy = self.net.forward(obs.unsqueeze(1)).squeeze(1).argmax(-1)
         return torch.where(coin < self.eps, random_action, greedy)
 
-    def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor,
-                  q_next: torch.Tensor | None = None) -> torch.Tensor:
+    def refresh_target_table(self) -> None:
+        """Every cell's target values (flat ``[cells * 4]``, global cell order) and, for plain
+        DQN, their maxima (``[cells]``): call after every change of the target network."""
+        q = self.target.forward(self.cell_obs)[self.cell_agent, self.cell_local]  # not Module.__call__
+        self.target_table = q.reshape(-1)
+        self.target_best = q.amax(-1)
+
+    def store(self, moves: torch.Tensor, action: torch.Tensor) -> tuple[int, torch.Tensor, torch.Tensor]:
+        """Store the frame's transitions (``moves``: the executed moves, :meth:`Rovers.step`;
+        ``action``: the chosen actions, which differ under ``env.slip``); returns the slot, the
+        next observations ``[K, D]`` and the discounts ``[K]`` stored."""
+        row = self.transitions.index_select(0, moves)
+        if self.slips:  # the agent learns from the action it chose, the move from the one executed
+            row[:, self.replay.action_column] = action
+        return self.replay.store(row), row[:, self.replay.next_obs_columns], row[:, -1]
+
+    def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, next_cell: torch.Tensor,
+                  discount: torch.Tensor, q_next: torch.Tensor | None = None) -> torch.Tensor:
         """``r + γ (1 - terminated) Q_target(s', a*)``; ``next_obs [K, n, D]``, the rest ``[K, n]``
-        (``terminated`` as 0/1 floats, as the replay memory stores it)."""
-        q_target = self.target.forward(next_obs)  # not Module.__call__: its hook checks cost per frame
-        chooser = (self.net.forward(next_obs) if q_next is None else q_next) if self.double else q_target
-        best = q_target.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
-        return reward + self.gamma * (1.0 - terminated) * best
+        (``next_cell`` the global cell of s', ``discount`` ``γ (1 - terminated)``, as the replay
+        memory stores them); ``q_next``: the online ``Q(s', .)`` if already computed (Double DQN's chooser)."""
+        if self.double:  # a* = argmax of the online net, valued by the target net
+            chooser = self.net.forward(next_obs) if q_next is None else q_next
+            best = self.target_table.take(torch.add(chooser.argmax(-1), next_cell, alpha=NUM_ACTIONS))
+        else:  # a* = argmax of the target net itself: its maximum
+            best = self.target_best.take(next_cell)
+        return reward + discount * best
 
     def learn(self, uniform: torch.Tensor, new_slot: int | None) -> torch.Tensor | None:
         """One update of every agent from its own minibatch (``uniform [K, B]``); with ``new_slot``,
@@ -339,6 +379,7 @@ class Learners:
             self.step_eps()
         if self.updates % self.interval == 0:
             self.target.copy_(self.net)
+            self.refresh_target_table()
         self.loss_sum += loss.double()
         return None if new_slot is None else y[:, self.batch_size]
 
@@ -350,11 +391,11 @@ class Learners:
         # from the same target pass; only the first B rows enter the loss
         index, batch, weight = self.replay.sample(uniform, new_slot)
         s, nexts, action = batch["obs"], batch["next_obs"], batch["action"][:, :b]
-        reward, terminated = batch["reward"], batch["terminated"]
+        reward, discount, next_cell = batch["reward"], batch["discount"], batch["next_cell"]
         # Double DQN's chooser Q(s', .) comes from the same online pass as Q(s, .): one forward
         # over [s; s'] whose first b rows the backward pass uses
         q_all, inputs = self.net.forward_cached(torch.cat([s, nexts], 1) if self.double else s)
-        y = self.td_target(reward, nexts, terminated, q_all[:, s.shape[1]:] if self.double else None)
+        y = self.td_target(reward, nexts, next_cell, discount, q_all[:, s.shape[1]:] if self.double else None)
         td = q_all[:, :b].gather(-1, action.unsqueeze(-1)).squeeze(-1) - y[:, :b]
         # DQNLoss's reduction (torchrl.objectives.utils._reduce): with importance weights, "mean"
         # is the weighted average sum(w * td^2) / sum(w), "sum" is sum(w * td^2); d_td its derivative
@@ -373,7 +414,7 @@ class Learners:
             self.optim.step()
         self.net.refresh()
         if self.replay.sampler is not None:
-            self.replay.sampler.update_priority(index, td.abs())
+            self.replay.update_priority(index, td.abs())
         return loss, y
 
     def rmsprop_step(self) -> None:
@@ -456,7 +497,7 @@ def train_group(jobs: list[Job]) -> list[dict]:
     for j in jobs:
         j.run_dir.mkdir(parents=True, exist_ok=True)
     rovers = Rovers(jobs)
-    learners = Learners(jobs, rovers.obs.shape[1])
+    learners = Learners(jobs, rovers)
     logs = _open_logs(jobs)
     try:
         with StopOnSignal() as stop:
@@ -521,13 +562,12 @@ class _GroupRun:
         rv, ln = self.rovers, self.learners
         bar = tqdm(total=self.total * self.k, unit="frame", disable=not self.cfg.progress, dynamic_ncols=True,
                    mininterval=0.5 if sys.stderr.isatty() else 10.0)
+        obs = rv.obs.index_select(0, rv.state)
         while self.frames < self.total and not self.stop.requested:
             u, random_action = self.draws()
-            obs = rv.obs[rv.state]
             action = ln.act(obs, u[:, 0], random_action)
-            nxt, reward, term, goal, done = rv.step(action, u[:, self.slip_column:])
-            next_obs = rv.obs[nxt]
-            slot = ln.replay.extend(obs, action, reward, next_obs, term)
+            nxt, reward, _, success, done, moves = rv.step(action, u[:, self.slip_column:])
+            slot, next_obs, discount = ln.store(moves, action)
             self.frames += 1
             y = None
             learning = len(ln.replay) >= ln.learning_starts
@@ -541,14 +581,16 @@ class _GroupRun:
             if learning and ln.eps_per_frame:  # agent.eps_anneal_per=frame: ε stepped once per frame
                 ln.step_eps()
             if y is None:
-                y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), term[:, None].float()).squeeze(1)
-            if self.track(reward, y, nxt, term & goal, done):  # an episode ended: new start cells there
+                y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), nxt[:, None], discount[:, None])
+                y = y.squeeze(1)
+            if self.track(reward, y, nxt, success, done):  # an episode ended: new start cells there
                 rv.state = torch.where(done, rv.draw_start(u[:, 2]), nxt)
                 rv.steps = torch.where(done, 0, rv.steps)
+                obs = rv.obs.index_select(0, rv.state)
                 if self.recording:
                     self.history[0] = torch.where(done, rv.state - rv.offset, self.history[0])
-            else:
-                rv.state = nxt
+            else:  # the next observation is the next frame's observation
+                rv.state, obs = nxt, next_obs
             if self.frames % self.eval_every == 0:
                 self.evaluate()
             if self.frames % 1000 == 0:
