@@ -17,8 +17,14 @@ torch thread, ``--frames`` frames per measurement, ``--repeats`` rounds; each ro
 - ``fused engine, PER`` / ``uniform``: the same agent in ``hopper_rl.train.vectorized`` with one agent
   (``hydra/launcher=vectorized`` with one job): batched tensors, the environment's raw tables, a
   hand-written backward pass (``BatchedQNet.backward``), no Collector / TensorDict replay / DQNLoss.
+- ``TorchRL Collector + PER replay only``: the TorchRL pipeline's first step alone: the same
+  Collector (one frame per batch, the ε-greedy policy) extending the same prioritized TensorDict
+  replay memory, with no learning: a floor under the TorchRL pipeline's time per frame.
 - recording on/off: train() with ``record.mode=save`` against ``off`` (paper agent, PER), and the
   same for the fused engine.
+
+The goals table under the results (issue 10 §2) is computed from the rounds: per-round ratios
+(fused engine PER / SB3 in the same round), medians, and whether each goal is met.
 
     python benchmarks/pipeline_overhead.py [--frames 3000] [--repeats 3] [--out benchmarks/results/pipeline_overhead.md]
 """
@@ -152,22 +158,81 @@ def dqn_trainer(frames: int) -> float:
     return fps
 
 
+def collector_only(frames: int) -> float:
+    """frames/s of the TorchRL pipeline's collect-and-store step alone (PER memory, no learning)."""
+    cfg = compose_cfg(*PAPER, "replay=prioritized", f"collector.total_frames={frames}")
+    torch.manual_seed(0)
+    parts = build(cfg, prepare(cfg))
+    collector = make_collector(parts, frames)
+    t0 = time.perf_counter()
+    for batch in collector:  # as hopper_rl.train.loop.run_loop's first line
+        parts.buffer.extend(batch.select(*parts.keys).reshape(-1))
+    fps = frames / (time.perf_counter() - t0)
+    collector.shutdown()
+    return fps
+
+
 RECORDING_ROWS = ("paper agent, PER", "paper agent, PER, recording on", "fused engine, PER",
                   "fused engine, PER, recording on")
 
 
 ROUNDS: list[str] = []  # every measurement, in the order run (written under the tables)
+VALUES: dict[str, list[float]] = {}  # every row's measurements, round by round
 
 
 def median_of(repeats: int, runs: dict[str, Callable[[], float]]) -> dict[str, float]:
     """Round-robin: each round runs every measurement once, so load changes hit all alike."""
-    values: dict[str, list[float]] = {k: [] for k in runs}
+    values: dict[str, list[float]] = VALUES
+    values.update({k: [] for k in runs})
     for r in range(repeats):
         for name, run in runs.items():
             values[name].append(run())
             ROUNDS.append(f"round {r + 1}: {name}: {values[name][-1]:,.0f} frames/s")
             print(ROUNDS[-1], flush=True)
     return {k: statistics.median(v) for k, v in values.items()}
+
+
+def goals(fps: dict[str, float]) -> str:
+    """Issue 10 §2's goals against this run: medians and same-round ratios, each marked met or not."""
+    def same_round(a: str, b: str) -> list[float]:
+        return [x / y for x, y in zip(VALUES[a], VALUES[b], strict=True)]
+
+    def listed(ratios: list[float]) -> str:
+        return ", ".join(f"{r:.2f}" for r in ratios)
+
+    fused_per, sb3_fps = fps["fused engine, PER"], fps["SB3 DQN"]
+    low, high = min(VALUES["fused engine, PER"]), max(VALUES["fused engine, PER"])
+    per_ratio = statistics.median(same_round("fused engine, PER", "SB3 DQN"))
+    uni_ratio = statistics.median(same_round("fused engine, uniform", "SB3 DQN"))
+    pipe_cost = statistics.median(same_round("bare loop, uniform", "paper agent, PER"))  # time per frame ratio
+    fused_cost = statistics.median(same_round("bare loop, uniform", "fused engine, PER"))
+    floor_cost = statistics.median(same_round("bare loop, uniform", "TorchRL Collector + PER replay only"))
+    rec = {e: statistics.median([on / off for off, on in zip(VALUES[o], VALUES[n], strict=True)])
+           for e, o, n in (("fused", "fused engine, PER", "fused engine, PER, recording on"),
+                           ("pipeline", "paper agent, PER", "paper agent, PER, recording on"))}
+
+    def met(ok: bool) -> str:
+        return "**met**" if ok else "**not met**"
+
+    lines = [
+        "## Against the goals of issue 10 §2 (computed from the rounds above)",
+        "",
+        "| goal | measured in this run | |",
+        "|---|---|---|",
+        f"| ≥ 1 500 frames/s on one core, paper agent (PER) | fused engine {fused_per:,.0f} (median; rounds "
+        f"{low:,.0f}–{high:,.0f}) | {met(fused_per >= 1500)} |",
+        f"| ≥ 2× SB3 DQN in the same run | fused engine with PER {per_ratio:.2f}× (median of same-round ratios: "
+        f"{listed(same_round('fused engine, PER', 'SB3 DQN'))}); uniform {uni_ratio:.2f}×; medians "
+        f"{fused_per:,.0f} / {sb3_fps:,.0f} | {met(per_ratio >= 2.0)} (PER) |",
+        f"| TorchRL pipeline time per frame ≤ 1.3× the bare loop | TorchRL pipeline (Collector, TensorDict PER "
+        f"replay, DQNLoss) {pipe_cost:.2f}×; its Collector + replay extend alone {floor_cost:.2f}×; fused "
+        f"engine {fused_cost:.2f}× | {met(pipe_cost <= 1.3)} for the TorchRL pipeline, {met(fused_cost <= 1.3)} "
+        "for the fused engine |",
+        f"| recording on vs off ≤ 10 % | time per frame, on / off, median of same-round ratios: fused engine "
+        f"{100 * (1 / rec['fused'] - 1):+.1f} %, TorchRL pipeline {100 * (1 / rec['pipeline'] - 1):+.1f} % "
+        f"| {met(max(1 / rec['fused'], 1 / rec['pipeline']) <= 1.10)} |",
+    ]
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -182,16 +247,19 @@ def main() -> None:
     torch.set_num_threads(1)
     n = args.frames
     load_before = os.getloadavg()
+    # SB3 and the fused engine run back to back (their ratio is the headline; this VM's speed
+    # drifts by tens of percent within a minute, so measurements far apart in a round compare worse)
     rows_to_run = {
-        "paper agent, PER": lambda: pipeline(n, "replay=prioritized", "record.mode=off"),
-        "paper agent, uniform": lambda: pipeline(n, "replay=uniform", "record.mode=off"),
-        "bare loop, uniform": lambda: bare_loop(n),
         "SB3 DQN": lambda: sb3(n),
-        "TorchRL DQNTrainer, PER": lambda: dqn_trainer(n),
-        "paper agent, PER, recording on": lambda: pipeline(n, "replay=prioritized", "record.mode=save"),
         "fused engine, PER": lambda: fused(n, "replay=prioritized", "record.mode=off"),
         "fused engine, uniform": lambda: fused(n, "replay=uniform", "record.mode=off"),
         "fused engine, PER, recording on": lambda: fused(n, "replay=prioritized", "record.mode=save"),
+        "bare loop, uniform": lambda: bare_loop(n),
+        "paper agent, PER": lambda: pipeline(n, "replay=prioritized", "record.mode=off"),
+        "paper agent, PER, recording on": lambda: pipeline(n, "replay=prioritized", "record.mode=save"),
+        "paper agent, uniform": lambda: pipeline(n, "replay=uniform", "record.mode=off"),
+        "TorchRL Collector + PER replay only": lambda: collector_only(n),
+        "TorchRL DQNTrainer, PER": lambda: dqn_trainer(n),
     }
     if args.recording_only:
         rows_to_run = {k: v for k, v in rows_to_run.items() if k in RECORDING_ROWS}
@@ -213,10 +281,11 @@ def main() -> None:
         sb3_fps, bare = fps["SB3 DQN"], fps["bare loop, uniform"]
         rows = ["| configuration | frames/s | vs SB3 DQN | time per frame / bare loop |", "|---|---:|---:|---:|"]
         names = ("paper agent, PER", "paper agent, uniform", "bare loop, uniform", "SB3 DQN",
-                 "TorchRL DQNTrainer, PER", "fused engine, PER", "fused engine, uniform")
+                 "TorchRL DQNTrainer, PER", "TorchRL Collector + PER replay only", "fused engine, PER",
+                 "fused engine, uniform")
         for name in names:
             rows.append(f"| {name} | {fps[name]:,.0f} | {fps[name] / sb3_fps:.2f}x | {bare / fps[name]:.2f}x |")
-        table = "\n".join(rows)
+        table = "\n".join(rows) + "\n\n" + goals(fps)
         print(table)
     rec_rows = ["| engine | record.mode=off frames/s | record.mode=save frames/s | time per frame, save vs off |",
                 "|---|---:|---:|---:|"]

@@ -32,6 +32,14 @@ rover, on the same or on different maps. The environment's TorchRL ``step`` woul
 TensorDict per frame (about a third of a K = 16 step), so its raw tables are used, as the greedy
 evaluation does.
 
+Why it is fast at one agent (the paper's own configuration): a frame is ~170 tiny torch ops,
+so the cost is their count, not their arithmetic. Each of these removed ops and keeps the
+numbers (tested): every move's replay row is built once (a frame stores one looked-up row);
+``Q_target(s', .)`` comes from a table of every cell's target values, rebuilt at each hard
+update; the just-collected frame rides along in the minibatch's pass for its Qtarget; the
+backward pass and RMSProp are written out; the PER default priority of the next slot is set in
+the update's block refresh; and the loop runs in ``torch.inference_mode``.
+
 A warm start (``agent.init=PATH``, per job: a sweep may give each seed its own checkpoint) loads a
 run's network and target into that agent before training (``hopper_rl.agents.warm_start``).
 
@@ -502,7 +510,12 @@ def train_group(jobs: list[Job]) -> list[dict]:
     try:
         with StopOnSignal() as stop:
             run = _GroupRun(jobs, rovers, learners, logs, stop)
-            run.loop()
+            # Nothing in the loop needs autograd (the backward pass is written out), and inference
+            # mode skips its per-op bookkeeping (view tracking, version counters): ~170 small ops
+            # per frame at one agent, so this made the paper agent's frames ~25 % faster (paired
+            # chunks, same process). Tensors made in the loop are read, never updated, after it.
+            with torch.inference_mode():
+                run.loop()
         if stop.requested and run.frames < run.total:
             raise GroupInterrupted(str(stop.signal_name), run.frames, run.total)
         summaries = run.finish()
