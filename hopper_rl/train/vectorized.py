@@ -315,7 +315,10 @@ class Learners:
             sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
         self.replay = BatchedReplay(k, int(r.size), obs_dim, self.batch_size, sampler)
         # every move's replay row (cell * 4 + action, Rovers' flat order), so storing a frame is one
-        # look-up and one write instead of a write per field
+        # look-up and one write instead of a write per field (size: 4 rows per cell, small beside
+        # the replay memory's capacity rows)
+        if int(rovers.obs.shape[0]) >= 2**24:
+            raise HopperError("a vectorised group holds at most 2**24 cells in all (stored as float32)")
         discount = self.gamma * (1.0 - rovers.flat_terminal.float())  # TD target: r + discount * Q_target(s', a*)
         self.transitions = self.replay.rows(
             rovers.obs.repeat_interleave(NUM_ACTIONS, 0), torch.arange(NUM_ACTIONS).repeat(len(rovers.obs)),
@@ -325,10 +328,9 @@ class Learners:
         # next observation is a function of its next cell: so Q_target(s', .) is looked up in a
         # table of every cell's target values, recomputed at each hard update (one forward over
         # all cells every 300 updates for the paper) instead of a forward pass over the minibatch's
-        # next states at every update. The rows of a batched forward do not depend on which other
-        # rows are in the batch, so the values are the same as the per-batch pass gave.
-        if int(rovers.obs.shape[0]) >= 2**24:
-            raise HopperError("a vectorised group holds at most 2**24 cells in all (stored as float32)")
+        # next states at every update. Equal to that pass up to float rounding (bit for bit for
+        # minibatch-sized passes on this machine: learning unchanged; a one-row pass, as for the
+        # Qtarget of frames before learning starts, can differ in the last bit).
         self.cell_obs = rovers.eval_obs  # [K, cells (padded), D]
         self.cell_agent = torch.cat([torch.full((e.observations.shape[0],), k) for k, e in enumerate(rovers.envs)])
         self.cell_local = torch.cat([torch.arange(e.observations.shape[0]) for e in rovers.envs])
