@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(EXP_DIR / "protocol"))  # readings.py: the protocol's two readings, one copy
 
 from omegaconf import OmegaConf  # noqa: E402
-from readings import LAST, behaviour, greedy_failure  # noqa: E402
+from readings import LAST, behaviour, fmt, greedy_failure  # noqa: E402
 
 from analysis.load import condition_overrides, slug  # noqa: E402
 from analysis.report import paper_figs, report  # noqa: E402
@@ -130,12 +130,10 @@ def indicator_cell(st: dict[str, Any], digits: int = 0) -> str:
 
 
 def mean_sd(values: list[float], digits: int = 0) -> str:
-    """``mean ± sd`` with thousands separators (readings.py's format); one value alone, ``—`` for none."""
-    if not values:
-        return "—"
+    """readings.py's ``mean ± sd`` (``—`` for none), but one value alone without its ``± 0``."""
     if len(values) == 1:
         return f"{values[0]:,.{digits}f}"
-    return f"{statistics.fmean(values):,.{digits}f} ± {statistics.stdev(values):,.{digits}f}"
+    return fmt(values, digits)
 
 
 def seeds_text(k: int, n: int) -> str:
