@@ -172,8 +172,10 @@ def collector_only(frames: int) -> float:
     return fps
 
 
-RECORDING_ROWS = ("paper agent, PER", "paper agent, PER, recording on", "fused engine, PER",
-                  "fused engine, PER, recording on")
+# (engine, recording off row, recording on row): the recording table and the goals table read these
+RECORDING_PAIRS = (("TorchRL pipeline", "paper agent, PER", "paper agent, PER, recording on"),
+                   ("fused engine", "fused engine, PER", "fused engine, PER, recording on"))
+RECORDING_ROWS = tuple(row for _, off, on in RECORDING_PAIRS for row in (off, on))
 
 
 ROUNDS: list[str] = []  # every measurement, in the order run (written under the tables)
@@ -192,11 +194,18 @@ def median_of(repeats: int, runs: dict[str, Callable[[], float]]) -> dict[str, f
     return {k: statistics.median(v) for k, v in values.items()}
 
 
+def same_round(a: str, b: str) -> list[float]:
+    """Row ``a``'s frames/s over row ``b``'s, round by round (the measurements closest in time)."""
+    return [x / y for x, y in zip(VALUES[a], VALUES[b], strict=True)]
+
+
+def recording_change(off: str, on: str) -> float:
+    """Time per frame with recording on against off, median of the same-round ratios, minus 1."""
+    return statistics.median(same_round(off, on)) - 1
+
+
 def goals(fps: dict[str, float]) -> str:
     """Issue 10 §2's goals against this run: medians and same-round ratios, each marked met or not."""
-    def same_round(a: str, b: str) -> list[float]:
-        return [x / y for x, y in zip(VALUES[a], VALUES[b], strict=True)]
-
     def listed(ratios: list[float]) -> str:
         return ", ".join(f"{r:.2f}" for r in ratios)
 
@@ -207,9 +216,7 @@ def goals(fps: dict[str, float]) -> str:
     pipe_cost = statistics.median(same_round("bare loop, uniform", "paper agent, PER"))  # time per frame ratio
     fused_cost = statistics.median(same_round("bare loop, uniform", "fused engine, PER"))
     floor_cost = statistics.median(same_round("bare loop, uniform", "TorchRL Collector + PER replay only"))
-    rec = {e: statistics.median([on / off for off, on in zip(VALUES[o], VALUES[n], strict=True)])
-           for e, o, n in (("fused", "fused engine, PER", "fused engine, PER, recording on"),
-                           ("pipeline", "paper agent, PER", "paper agent, PER, recording on"))}
+    rec = {engine: recording_change(off, on) for engine, off, on in RECORDING_PAIRS}
 
     def met(ok: bool) -> str:
         return "**met**" if ok else "**not met**"
@@ -228,9 +235,9 @@ def goals(fps: dict[str, float]) -> str:
         f"replay, DQNLoss) {pipe_cost:.2f}×; its Collector + replay extend alone {floor_cost:.2f}×; fused "
         f"engine {fused_cost:.2f}× | {met(pipe_cost <= 1.3)} for the TorchRL pipeline, {met(fused_cost <= 1.3)} "
         "for the fused engine |",
-        f"| recording on vs off ≤ 10 % | time per frame, on / off, median of same-round ratios: fused engine "
-        f"{100 * (1 / rec['fused'] - 1):+.1f} %, TorchRL pipeline {100 * (1 / rec['pipeline'] - 1):+.1f} % "
-        f"| {met(max(1 / rec['fused'], 1 / rec['pipeline']) <= 1.10)} |",
+        "| recording on vs off ≤ 10 % | time per frame, on / off, median of same-round ratios: "
+        + ", ".join(f"{engine} {100 * change:+.1f} %" for engine, change in rec.items())
+        + f" | {met(max(rec.values()) <= 0.10)} |",
     ]
     return "\n".join(lines)
 
@@ -289,11 +296,10 @@ def main() -> None:
         print(table)
     rec_rows = ["| engine | record.mode=off frames/s | record.mode=save frames/s | time per frame, save vs off |",
                 "|---|---:|---:|---:|"]
-    for engine, off_key, on_key in (("TorchRL pipeline", "paper agent, PER", "paper agent, PER, recording on"),
-                                    ("fused engine", "fused engine, PER", "fused engine, PER, recording on")):
-        off, on = fps[off_key], fps[on_key]
-        rec_rows.append(f"| {engine} | {off:,.0f} | {on:,.0f} | {100 * (off / on - 1):+.1f} % |")
-    rec = "\n".join(rec_rows) + f"\n\n(median of {args.repeats} rounds; the paper agent with PER)"
+    for engine, off, on in RECORDING_PAIRS:
+        rec_rows.append(f"| {engine} | {fps[off]:,.0f} | {fps[on]:,.0f} | {100 * recording_change(off, on):+.1f} % |")
+    rec = "\n".join(rec_rows) + (f"\n\n(frames/s: medians of {args.repeats} rounds; time per frame: median of the "
+                                 "same-round ratios; the paper agent with PER)")
     print(rec)
     if args.out and table:
         args.out.write_text(f"# The paper's agent: TorchRL pipeline, SB3 DQN, bare loop\n\n{head}\n{table}{rounds}")
