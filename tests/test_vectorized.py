@@ -297,7 +297,8 @@ def test_td_targets_come_from_the_target_network_of_the_time(tmp_path, agent):
             target.load_state_dict(ln.target.state_dict_of(k))
             with torch.no_grad():
                 q_t = target(rovers.obs[cells[k]])
-                chooser = online(rovers.obs[cells[k]]) if ln.double else q_t
+                # Double DQN or not from the config, never from the engine's own state
+                chooser = online(rovers.obs[cells[k]]) if bool(jobs[k].cfg.agent.double) else q_t
             best = q_t.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
             assert torch.allclose(y[k], reward[k] + discount[k] * best, atol=1e-5)
         targets_seen.append(ln.target.flat.detach().clone())
@@ -355,17 +356,66 @@ def test_same_sweep_twice_gives_the_same_results(tmp_path):
     assert first[0][1] != first[1][1]  # the seeds do differ
 
 
-def test_an_agent_does_not_depend_on_its_companions_or_their_number(tmp_path):
-    # Seed 1 alone, beside seeds 0 and 2, and beside 7 and 2 on another start cell: its episodes,
-    # evaluations and summary are bit-identical in all three; so are seed 2's in the last two,
-    # although one companion changed its seed and another its map.
-    alone = _results(_jobs(tmp_path / "a", [1]))
+def test_an_agent_does_not_depend_on_its_companions_at_a_fixed_group_shape(tmp_path):
+    # The reproducibility contract (README, "Reproducibility"): at a fixed group shape (the same
+    # number of agents, the same settings), changing another agent's seed or its start cell leaves
+    # an agent's episodes, evaluations and summary bit-identical -- nothing leaks between agents.
+    # Across group *sizes* only equality in distribution is promised (batched kernels may sum in
+    # another order when the batch count changes, on some CPUs): see the slow test below.
     three = _results(_jobs(tmp_path / "b", [0, 1, 2]))
     other = _results(_jobs(tmp_path / "c", [7, 1, 2], starts=["[5,5]", "[0,5]", "[0,5]"]))
-    assert alone[1] == three[1] == other[1]
+    assert three[1] == other[1]
     assert three[2] == other[2]
     assert three[0] != other[7]
-    assert alone[1][1] and alone[1][2]
+    assert three[1][1] and three[1][2]
+
+
+def _mann_whitney_p(x: list[float], y: list[float]) -> float:
+    """Two-sided Mann-Whitney U test, normal approximation with tie correction (no scipy here)."""
+    import math
+
+    pooled = sorted((v, i) for i, v in enumerate(list(x) + list(y)))
+    ranks = [0.0] * len(pooled)
+    i = 0
+    ties = 0.0
+    while i < len(pooled):
+        j = i
+        while j + 1 < len(pooled) and pooled[j + 1][0] == pooled[i][0]:
+            j += 1
+        for m in range(i, j + 1):
+            ranks[pooled[m][1]] = (i + j) / 2 + 1
+        ties += (j - i + 1) ** 3 - (j - i + 1)
+        i = j + 1
+    n1, n2 = len(x), len(y)
+    u = sum(ranks[:n1]) - n1 * (n1 + 1) / 2
+    n = n1 + n2
+    var = n1 * n2 / 12 * ((n + 1) - ties / (n * (n - 1)))
+    if var <= 0:
+        return 1.0
+    z = (abs(u - n1 * n2 / 2) - 0.5) / math.sqrt(var)
+    return math.erfc(max(z, 0.0) / math.sqrt(2))
+
+
+@pytest.mark.slow
+def test_alone_and_in_a_group_agents_learn_the_same_in_distribution(tmp_path):
+    # Across group sizes the contract is equality in distribution, not in bits: 12 seeds trained
+    # one by one (K = 1) and the same 12 seeds as one group (K = 12). Episodes finished and the
+    # frame of the first success must not differ detectably (two-sided Mann-Whitney, alpha = 0.01:
+    # a correct engine fails this 1 % of the time, a leaking or size-dependent one far more often).
+    seeds = list(range(12))
+    alone = {}
+    for s in seeds:
+        alone.update(_results(_jobs(tmp_path / f"alone{s}", [s])))
+    group = _results(_jobs(tmp_path / "group", seeds))
+    for read in (lambda r: r[0]["episodes"], lambda r: (r[0]["first_success"] or {"frames": 10**9})["frames"]):
+        a, g = [read(alone[s]) for s in seeds], [read(group[s]) for s in seeds]
+        assert _mann_whitney_p(a, g) > 0.01, (a, g)
+
+
+def test_mann_whitney_tells_shifted_samples_apart():
+    # the helper above can fail: two clearly shifted samples of 12 give p < 0.01, equal ones p = 1
+    assert _mann_whitney_p(list(range(12)), [v + 20 for v in range(12)]) < 0.01
+    assert _mann_whitney_p(list(range(12)), list(range(12))) > 0.9
 
 
 # -- the launcher, end to end ------------------------------------------------------------------------
@@ -383,8 +433,9 @@ def test_cli_sweep_writes_per_job_runs_that_analysis_evaluate_and_resume_accept(
                      ".hydra/config.yaml", ".hydra/overrides.yaml"):
             assert (job / name).exists(), (job, name)
         assert json.loads((job / "summary.json").read_text())["seed"] == i
-    # the same jobs in-process: same summaries (timings aside)
-    direct = _results(_jobs(tmp_path / "direct", [0, 1, 2]))
+    # the same jobs in-process, in the same groups (2 + 1 agents): same summaries (timings aside);
+    # bit-identity holds for the same group composition only (README, "Reproducibility")
+    direct = _results(_jobs(tmp_path / "direct", [0, 1])) | _results(_jobs(tmp_path / "direct2", [2]))
     for i in range(3):
         s = json.loads((d / str(i) / "summary.json").read_text())
         assert {k: v for k, v in s.items() if k not in (*TIMING, "run_name", "first_success")} == \
