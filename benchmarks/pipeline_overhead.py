@@ -14,7 +14,7 @@ torch thread, ``--frames`` frames per measurement, ``--repeats`` rounds; each ro
 - ``TorchRL DQNTrainer``: ``torchrl.trainers.algorithms.DQNTrainer`` driving the same collector,
   loss, replay memory, optimiser, target updater and ε module (the loop the issue asked us to
   evaluate), PER.
-- ``fused engine, PER`` / ``uniform``: the same agent in ``hopper_rl.train.vectorized`` with one agent
+- ``fused engine, PER`` / ``uniform``: the same agent in ``hopper_rl.train.engine`` with one agent
   (``hydra/launcher=vectorized`` with one job): batched tensors, the environment's raw tables, a
   hand-written backward pass (``BatchedQNet.backward``), no Collector / TensorDict replay / DQNLoss.
 - ``TorchRL Collector + PER replay only``: the TorchRL pipeline's first step alone: the same
@@ -120,7 +120,7 @@ def pipeline(frames: int, *overrides: str) -> float:
 
 def fused(frames: int, *overrides: str) -> float:
     """frames/s of the vectorised engine's loop with one agent (what ``aggregate_frames_per_second`` times)."""
-    from hopper_rl.train.vectorized import Job, train_group
+    from hopper_rl.train.engine import Job, train_group
 
     cfg = compose_cfg(*PAPER, f"collector.total_frames={frames}", *overrides)
     with tempfile.TemporaryDirectory() as tmp:

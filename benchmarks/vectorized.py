@@ -3,7 +3,7 @@ single-seed loop, back to back in one run (not a test).
 
 - ``single-seed loop``: ``hopper_rl.train.loop.train`` with the paper's agent (Double + Dueling +
   PER, one rover, one update per frame) on terrain B (``+exp=terrainB``), ``--frames`` frames.
-- ``vectorised K``: ``hopper_rl.train.vectorized.train_group`` with K agents of the same config
+- ``vectorised K``: ``hopper_rl.train.engine.train_group`` with K agents of the same config
   (seeds 0..K-1), ``--frames`` frames each; aggregate frames/s = K x frames / the group's loop time.
 - ``protocol``: the paper protocol's 70 jobs (the 7 ``conf/exp`` experiments x 10 seeds: one group,
   since they differ only in seed and map), ``--protocol-frames`` frames each; the time for
@@ -44,8 +44,8 @@ from tensordict import TensorDict  # noqa: E402
 from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer  # noqa: E402
 
 from hopper_rl.agents.batched import BatchedPrioritizedSampler  # noqa: E402
+from hopper_rl.train.engine import Job, train_group  # noqa: E402
 from hopper_rl.train.inputs import prepare  # noqa: E402
-from hopper_rl.train.vectorized import Job, train_group  # noqa: E402
 
 EXPERIMENTS = ["discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct"]
 PROTOCOL_FRAMES = 7 * 10 * 200_000

@@ -138,7 +138,7 @@ def test_network_options_are_validated():
 @pytest.mark.parametrize("override", ["agent.dueling_form=paper", "agent.layers_per_levels=2",
                                       "replay.sampling=segments", "env.slip=0.1"])
 def test_vectorised_engine_runs_the_readings(override):
-    from hopper_rl.train.vectorized import check_supported
+    from hopper_rl.train.engine import check_supported
 
     # the update itself: tests/test_vectorized.py; sampling and slip: tests/test_vectorized_readings.py
     check_supported(compose_cfg(override))

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 from helpers import compose_cfg
 
+from hopper_rl.train.engine import check_supported
 from hopper_rl.train.inputs import validate
-from hopper_rl.train.vectorized import check_supported
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments" / "protocol"))
 import screening  # noqa: E402

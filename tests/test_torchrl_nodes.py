@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 
+import hydra
 import pytest
 import torch
 from helpers import compose_cfg
@@ -21,6 +22,7 @@ from torchrl.data.replay_buffers.storages import LazyTensorStorage
 from torchrl.objectives import HardUpdate
 
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet, make_replay
+from hopper_rl.agents.group import GroupHardUpdate
 from hopper_rl.agents.loss import PlainDQNLoss
 from hopper_rl.agents.nodes import option_for, registered, torchrl_nodes
 from hopper_rl.agents.segment_sampler import SegmentPrioritizedSampler
@@ -55,7 +57,9 @@ def test_the_agent_nodes_are_torchrl_configstore_nodes(agent):
     nodes = compose_cfg(f"agent={agent}").agent.torchrl
     assert {name: option_for("optimizer", node._target_) for name, node in nodes.optimizer.items()} == {
         "rmsprop": "rmsprop", "adam": "adam", "sgd": "sgd"}
-    assert option_for("target_net_updater", nodes.target_net_updater._target_) == "hard"
+    # the target updater takes target_net_updater/hard's fields, built by TorchRL's HardUpdate subclass
+    assert set(nodes.target_net_updater) - {"_target_"} <= set(registered("target_net_updater", "hard"))
+    assert issubclass(hydra.utils.get_class(nodes.target_net_updater._target_), HardUpdate)
     # the loss takes loss/dqn's fields (DQNLossConfig), built by our PlainDQNLoss factory
     assert set(nodes.loss) - {"_target_"} <= set(registered("loss", "dqn"))
 
@@ -120,7 +124,7 @@ def test_the_optimiser_is_built_from_its_node(name, cls, extra):
 def test_the_loss_and_target_updater_are_built_from_their_nodes():
     cfg, loss, updater, _ = _learner("agent=double_dueling", "agent.target_update_interval=7", "agent.gamma=0.5",
                                      "agent.loss=smooth_l1", "agent.loss_reduction=sum")
-    assert type(loss) is PlainDQNLoss and type(updater) is HardUpdate
+    assert type(loss) is PlainDQNLoss and type(updater) is GroupHardUpdate and isinstance(updater, HardUpdate)
     assert (loss.double_dqn, loss.loss_function, loss.reduction, loss.gamma) == (True, "smooth_l1", "sum", 0.5)
     assert loss.value_estimator.gamma == 0.5 and updater.value_network_update_interval == 7
     _, loss, updater, _ = _learner("agent=dqn", "agent.torchrl.target_net_updater.value_network_update_interval=11",

@@ -16,13 +16,15 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler
+from torchrl.objectives import DQNLoss, HardUpdate
 
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet
-from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet, BatchedReplay
+from hopper_rl.agents.batched import BatchedPrioritizedSampler
+from hopper_rl.agents.group import BatchedUniformSampler, GroupReplayBuffer, StackedQNet
 from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.env import make_env
+from hopper_rl.train.engine import Job, Learners, Rovers, train_group
 from hopper_rl.train.inputs import prepare
-from hopper_rl.train.vectorized import Job, Learners, Rovers, train_group
 
 TIMING = ("wall_seconds", "frames_per_second", "vectorized")
 FRAMES = ["collector.total_frames=1500", "eval.every_frames=500", "agent.learning_starts=100"]
@@ -91,17 +93,17 @@ def test_batched_sampler_new_entries_get_the_largest_priority_seen_like_torchrl(
 
 
 def test_replay_prewriting_the_next_slots_priority_leaves_the_sampler_as_extend_would():
-    # BatchedReplay.update_priority also writes the default priority of the slot the next store
+    # GroupReplayBuffer.update_priority also writes the default priority of the slot the next store
     # fills (and that store then skips the sampler): after every store the sampler must hold
     # exactly what the plain sequence (update, then extend at the store) gives; the plain sampler is
     # TorchRL's PrioritizedSampler per agent (tests above). Capacity 12 wraps around; updates raise
     # the largest priority and sometimes hit the slot the next store fills.
     gen = torch.Generator().manual_seed(2)
-    replay = BatchedReplay(2, 12, 3, 4, BatchedPrioritizedSampler(2, 12, alpha=0.7, beta=0.4, eps=1e-6, block=4))
+    replay = GroupReplayBuffer(2, 12, 9, 4, BatchedPrioritizedSampler(2, 12, alpha=0.7, beta=0.4, eps=1e-6, block=4))
     plain = BatchedPrioritizedSampler(2, 12, alpha=0.7, beta=0.4, eps=1e-6, block=4)
     prewritten = 0
     for t in range(40):
-        slot = replay.store(torch.rand(2, replay.width, generator=gen))
+        slot = replay.add(torch.rand(2, 9, generator=gen))
         plain.extend(slot)
         mine, theirs = replay.sampler.state_dict(), plain.state_dict()
         for key, value in theirs.items():
@@ -117,22 +119,45 @@ def test_replay_prewriting_the_next_slots_priority_leaves_the_sampler_as_extend_
     assert prewritten == 25
 
 
-# -- the batched network and one update against TorchRL's DQNLoss --------------------------------
-@pytest.mark.parametrize("agent", ["dqn", "double_dueling"])
-def test_batched_net_is_k_single_networks(agent):
+@pytest.mark.parametrize("prioritized", [False, True])
+def test_group_replay_buffer_samples_through_torchrls_path_and_round_trips(prioritized):
+    # The stock ReplayBuffer.sample() (TorchRL's locks, sampler.sample(storage, B), storage.get,
+    # collate) gives agent k rows of agent k's own memory; state_dict / load_state_dict restore it.
+    gens = [torch.Generator().manual_seed(s) for s in (0, 1)]
+    sampler = (BatchedPrioritizedSampler(2, 16, alpha=0.6, beta=0.4, generators=gens) if prioritized
+               else BatchedUniformSampler(gens))
+    replay = GroupReplayBuffer(2, 16, 3, 5, sampler)
+    for t in range(10):
+        replay.add(torch.tensor([[t, 0.0, 0.0], [t, 1.0, 1.0]]))
+    rows = replay.sample()
+    assert rows.shape == (2, 5, 3) and (rows[0, :, 1] == 0).all() and (rows[1, :, 1] == 1).all()
+    assert int(rows[..., 0].max()) < 10
+    again = GroupReplayBuffer(2, 16, 3, 5, type(sampler)(2, 16, alpha=0.6, beta=0.4) if prioritized
+                              else BatchedUniformSampler())
+    again.load_state_dict(replay.state_dict())
+    assert len(again) == 10 and again.cursor == replay.cursor
+    assert torch.equal(again.storage.data, replay.storage.data)
+    if prioritized:
+        assert all(torch.equal(v, again.sampler.state_dict()[k]) for k, v in replay.sampler.state_dict().items())
+
+
+# -- the stacked network and one update against TorchRL's DQNLoss --------------------------------
+@pytest.mark.parametrize("agent", ["dqn", "double_dueling", "dueling"])
+def test_stacked_net_is_k_single_networks(agent):
     a = compose_cfg(f"agent={agent}").agent
     nets = []
     for seed in range(3):
         torch.manual_seed(seed)
         nets.append(make_qnet(a, 8))
-    batched = BatchedQNet(nets, "relu")
+    stacked = StackedQNet(nets, "relu")
     x = torch.randn(3, 7, 8)
-    out = batched(x)
+    out = stacked(x)
     for k, net in enumerate(nets):
         assert torch.allclose(out[k], net(x[k]), atol=1e-6)
         copy = make_qnet(a, 8)
-        copy.load_state_dict(batched.state_dict_of(k))  # the checkpoint format loads into make_qnet
+        copy.load_state_dict(stacked.state_dict_of(k))  # the checkpoint format loads into make_qnet
         assert torch.allclose(copy(x[k]), net(x[k]), atol=1e-6)
+    assert torch.equal(stacked.flat_from([stacked.state_dict_of(k) for k in range(3)]), stacked.flat.detach())
 
 
 def _jobs(tmp_path: Path, seeds: list[int], *overrides: str, starts: list[str] | None = None) -> list[Job]:
@@ -157,9 +182,19 @@ def _store_random_transitions(ln: Learners, rovers: Rovers, n: int, gen: torch.G
     return nxt, reward, term, slot
 
 
-# The batched engine's backward pass is hand-written (BatchedQNet.backward): every network shape,
-# combination, activation, loss reduction and optimiser it accepts is checked here against autograd
-# through TorchRL's DQNLoss on each agent's own network.
+def _set_target(loss_fn, state: dict) -> None:
+    """Put a plain network's ``state_dict`` into TorchRL's ``DQNLoss`` target parameters (their keys
+    carry the actor's module path in front of the network's)."""
+    params = loss_fn.target_value_network_params
+    for key in params.keys(True, True):
+        name = ".".join(key) if isinstance(key, tuple) else key
+        hits = [k for k in state if name.endswith("." + k)]
+        assert len(hits) == 1, name
+        params.get(key).data.copy_(state[hits[0]])
+
+
+# Every network shape, head, activation, loss, reduction and optimiser the engine accepts, against
+# TorchRL's own DQNLoss (TD0, autograd) and the torch optimiser on each agent's own network.
 UPDATE_VARIANTS = [
     ("replay=prioritized",),
     ("replay=uniform",),
@@ -170,24 +205,38 @@ UPDATE_VARIANTS = [
     ("agent.activation=tanh", "agent.hidden=[7,5,6]", "replay=prioritized", "agent.loss_reduction=sum"),
     ("agent=dqn", "agent.activation=elu", "agent.optimizer=adam", "replay=prioritized"),
     ("agent.layers_per_levels=1", "replay=uniform"),
+    ("agent.loss=smooth_l1", "replay=prioritized"),
+    ("agent=double", "agent.loss=smooth_l1", "agent.optimizer=sgd", "replay=uniform"),
 ]
 
 
 @pytest.mark.parametrize("overrides", UPDATE_VARIANTS, ids=lambda o: ",".join(o))
-def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_path, overrides):
-    # Fill three agents' memories with random transitions, take one learning step of the batched
-    # engine, and redo it per agent with TorchRL's DQNLoss (TD0, autograd) and the torch optimiser
-    # on that agent's own network: same loss, same new weights, same priorities.
-    jobs = _jobs(tmp_path, [0, 1, 2], *overrides)
+def test_one_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_path, overrides):
+    # Fill three agents' memories with random transitions and take three learning steps with the
+    # target copy far away, so the target net differs from the online one (where Double and plain
+    # DQN would agree) and the optimiser has state. Then one more step of the engine, redone per
+    # agent with TorchRL's DQNLoss (TD0, autograd) and the torch optimiser (its state loaded from
+    # the engine's slice for that agent) on the agent's own network: same loss, same new weights,
+    # same priorities.
+    jobs = _jobs(tmp_path, [0, 1, 2], *overrides, "agent.target_update_interval=1000")
     rovers = Rovers(jobs)
     ln = Learners(jobs, rovers)
+    assert type(ln.loss).__mro__[1] is DQNLoss and isinstance(ln.updater, HardUpdate)
+    assert list(ln.optim.param_groups[0]["params"]) == [ln.net.flat]  # torch.optim over the loss's parameters
     gen = torch.Generator().manual_seed(3)
     _store_random_transitions(ln, rovers, 300, gen)
-    if ln.replay.sampler is not None:  # non-uniform priorities, so the importance weights matter
+    if ln.replay.prioritized:  # non-uniform priorities, so the importance weights matter
         ln.replay.sampler.update_priority(torch.arange(300).expand(3, 300), torch.rand(3, 300, generator=gen))
+    for _ in range(3):
+        ln.learn(torch.rand(3, ln.batch_size, generator=gen), None)
     uniform = torch.rand(3, ln.batch_size, generator=gen)
-    index, batch, weight = ln.replay.sample(uniform)
+    index, rows, weight = ln.replay.sample_from(uniform)
+    batch = ln.fields.view(rows)
     before = [ln.net.state_dict_of(k) for k in range(3)]
+    targets = [ln.net.state_dict_of(k, ln.loss.target.flat) for k in range(3)]
+    optim_states = [ln.optimizer_state_of(k) for k in range(3)]
+    assert not torch.equal(ln.loss.target.flat, ln.net.flat.detach())
+    loss_before = ln.loss_sum.clone()
     ln.learn(uniform, None)
     a = jobs[0].cfg.agent
     levels = count_height_levels(jobs[0].inputs.terrain.levels)
@@ -195,8 +244,11 @@ def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_
         qnet = make_qnet(a, 8, height_levels=levels)
         qnet.load_state_dict(before[k])
         actor = make_actor(qnet, make_env(jobs[k].cfg.env, jobs[k].inputs.terrain).action_spec_unbatched)
-        loss_fn, _ = make_loss(a, actor)
+        loss_fn, _ = make_loss(a, actor)  # TorchRL's DQNLoss itself
+        assert type(loss_fn) is DQNLoss
+        _set_target(loss_fn, targets[k])
         optim = make_optimizer(a, loss_fn)
+        optim.load_state_dict(optim_states[k])
         ended = batch["discount"][k][:, None] == 0  # stored as γ (1 - terminated), γ = 0.9
         td = TensorDict({
             "observation": batch["obs"][k], "action": batch["action"][k],
@@ -206,16 +258,42 @@ def test_one_batched_update_is_torchrls_dqnloss_and_the_optimiser_per_agent(tmp_
         if weight is not None:
             td.set("priority_weight", weight[k])
         loss = loss_fn(td)["loss"]
-        assert float(loss.detach()) == pytest.approx(float(ln.loss_sum[k]), rel=1e-5)
+        assert float(loss.detach()) == pytest.approx(float(ln.loss_sum[k] - loss_before[k]), rel=1e-5)
         optim.zero_grad()
         loss.backward()
         optim.step()
         for key, value in qnet.state_dict().items():
             assert torch.allclose(value, ln.net.state_dict_of(k)[key], atol=1e-6), key
-        if ln.replay.sampler is not None:
+        if ln.replay.prioritized:
             stored = ln.replay.sampler.priority[k, index[k]].float()
             expected = (td.get("td_error").squeeze(-1).sqrt() + ln.replay.sampler.eps).pow(ln.replay.sampler.alpha)
             assert torch.allclose(stored, expected.float(), rtol=1e-4)
+
+
+def test_an_agents_parameters_do_not_depend_on_another_agents_data(tmp_path):
+    # No leakage through the loss, the optimiser or the sampler: three agents take the same ten
+    # updates twice, the second time with agent 1's memory filled with other transitions; agents 0
+    # and 2 end bit-identical, agent 1 does not.
+    def run(fill_seed: int) -> Learners:
+        jobs = _jobs(tmp_path, [0, 1, 2])
+        rovers = Rovers(jobs)
+        ln = Learners(jobs, rovers)
+        gens = [torch.Generator().manual_seed(s) for s in (10, fill_seed, 12)]
+        for _ in range(200):
+            state = torch.stack([torch.randint(0, 36, (1,), generator=g) for g in gens]).squeeze(1) + rovers.offset
+            action = torch.stack([torch.randint(0, 4, (1,), generator=g) for g in gens]).squeeze(1)
+            ln.store(state * 4 + action, action)
+        draws = torch.Generator().manual_seed(0)
+        for _ in range(10):
+            ln.learn(torch.rand(3, ln.batch_size, generator=draws), None)
+        return ln
+    a, b = run(11), run(99)
+    for k in (0, 2):
+        assert torch.equal(a.net.state_dict_of(k)["features.0.weight"], b.net.state_dict_of(k)["features.0.weight"])
+        assert all(torch.equal(x, y) for x, y in zip(a.net.state_dict_of(k).values(), b.net.state_dict_of(k).values(),
+                                                      strict=True))
+        assert torch.equal(a.replay.sampler.priority[k], b.replay.sampler.priority[k])
+    assert not torch.equal(a.net.state_dict_of(1)["features.0.weight"], b.net.state_dict_of(1)["features.0.weight"])
 
 
 @pytest.mark.parametrize("overrides", [("agent=double_dueling",), ("agent=dqn", "replay=uniform")], ids=str)
@@ -228,8 +306,7 @@ def test_the_collected_frame_riding_along_gets_its_td_target_under_the_pre_updat
     gen = torch.Generator().manual_seed(5)
     nxt, reward, term, slot = _store_random_transitions(ln, rovers, 200, gen)
     discount = ln.gamma * (~term[:, None]).float()
-    expected = ln.td_target(reward[:, None], rovers.obs[nxt].unsqueeze(1), nxt[:, None], discount)
-    expected = expected.squeeze(1)
+    expected = ln.td_target(reward[:, None], rovers.obs[nxt].unsqueeze(1), discount).squeeze(1)
     before = ln.net.flat.detach().clone()
     y = ln.learn(torch.rand(2, ln.batch_size, generator=gen), slot)
     assert not torch.equal(ln.net.flat.detach(), before)  # an update happened
@@ -241,7 +318,7 @@ def test_the_collected_frame_riding_along_gets_its_td_target_under_the_pre_updat
 def test_a_stored_frame_is_the_torchrl_environments_transition(tmp_path, slip):
     # Learners.store looks every move's replay row up in a table built once: each stored field must
     # be what the TorchRL environment gives for that cell and executed action (observation, reward,
-    # next observation and cell, γ (1 - terminated)), with the action the agent chose.
+    # next observation, γ (1 - terminated)), with the action the agent chose.
     jobs = _jobs(tmp_path, [0, 1], f"env.slip={slip}")
     rovers = Rovers(jobs)
     ln = Learners(jobs, rovers)
@@ -255,7 +332,7 @@ def test_a_stored_frame_is_the_torchrl_environments_transition(tmp_path, slip):
         executed = moves - before * 4
         slipped += int((executed != chosen).sum())
         slot, next_obs, discount = ln.store(moves, chosen)
-        row = ln.replay.view(ln.replay.data[:, slot])
+        row = ln.fields.view(ln.replay.storage.data[:, slot])
         for k, env in enumerate(envs):
             local = before[k: k + 1] - rovers.offset[k]
             env.reset(restore={"state": local, "steps": torch.zeros(1, dtype=torch.int64)})
@@ -266,7 +343,7 @@ def test_a_stored_frame_is_the_torchrl_environments_transition(tmp_path, slip):
             assert torch.equal(row["next_obs"][k], out["observation"][0])
             assert torch.equal(next_obs[k], row["next_obs"][k])
             next_local = env.terrain.index(tuple(out["cell"][0].tolist()))
-            assert int(row["next_cell"][k]) == int(nxt[k]) == next_local + int(rovers.offset[k])
+            assert int(nxt[k]) == next_local + int(rovers.offset[k])
             gamma = 0.0 if bool(out["terminated"]) else 0.9
             assert float(row["discount"][k]) == float(discount[k]) == pytest.approx(gamma)
             assert bool(term[k]) == bool(out["terminated"])
@@ -276,10 +353,10 @@ def test_a_stored_frame_is_the_torchrl_environments_transition(tmp_path, slip):
 
 @pytest.mark.parametrize("agent", ["agent=double_dueling", "agent=dqn"])
 def test_td_targets_come_from_the_target_network_of_the_time(tmp_path, agent):
-    # The engine looks Q_target(s', .) up in a table of every cell, refreshed at each hard update:
-    # across several hard updates, every TD target must equal r + γ (1 - terminated) Q_target(s', a*)
-    # through each agent's own TorchRL network with the target's weights of the time (a* from the
-    # online network for Double DQN, from the target's for DQN).
+    # Across several hard updates (TorchRL's HardUpdate, every 2 learning steps), every TD target
+    # must equal r + γ (1 - terminated) Q_target(s', a*) through each agent's own TorchRL network
+    # with the target's weights of the time (a* from the online network for Double DQN, from the
+    # target's for DQN -- which one is read from the config, never from the engine).
     jobs = _jobs(tmp_path, [0, 1], agent, "agent.target_update_interval=2")
     rovers = Rovers(jobs)
     ln = Learners(jobs, rovers)
@@ -290,45 +367,19 @@ def test_td_targets_come_from_the_target_network_of_the_time(tmp_path, agent):
     for _ in range(6):
         cells = torch.randint(0, 36, (2, 5), generator=gen) + rovers.offset[:, None]
         reward, discount = torch.rand(2, 5, generator=gen), (torch.rand(2, 5, generator=gen) > 0.3) * 0.9
-        y = ln.td_target(reward, rovers.obs[cells], cells, discount)
+        y = ln.td_target(reward, rovers.obs[cells], discount)
         for k in range(2):
             online, target = (make_qnet(jobs[k].cfg.agent, 8, height_levels=levels) for _ in range(2))
             online.load_state_dict(ln.net.state_dict_of(k))
-            target.load_state_dict(ln.target.state_dict_of(k))
+            target.load_state_dict(ln.net.state_dict_of(k, ln.loss.target.flat))
             with torch.no_grad():
                 q_t = target(rovers.obs[cells[k]])
-                # Double DQN or not from the config, never from the engine's own state
                 chooser = online(rovers.obs[cells[k]]) if bool(jobs[k].cfg.agent.double) else q_t
             best = q_t.gather(-1, chooser.argmax(-1, keepdim=True)).squeeze(-1)
             assert torch.allclose(y[k], reward[k] + discount[k] * best, atol=1e-5)
-        targets_seen.append(ln.target.flat.detach().clone())
+        targets_seen.append(ln.loss.target.flat.detach().clone())
         ln.learn(torch.rand(2, ln.batch_size, generator=gen), None)
     assert len({tuple(t.tolist()) for t in targets_seen}) == 3  # three target networks were checked
-
-
-def test_the_hand_written_rmsprop_step_is_torch_optims_bit_for_bit(tmp_path):
-    # Learners steps RMSProp by hand (no torch.optim step() wrapper): the same weights and the same
-    # optimiser state_dict as torch.optim.RMSprop over a copy of the flat parameter, step after step.
-    jobs = _jobs(tmp_path, [0, 1])
-    ln = Learners(jobs, Rovers(jobs))
-    assert ln.hand_rmsprop
-    twin = torch.nn.Parameter(ln.net.flat.detach().clone())
-    reference = torch.optim.RMSprop([twin], lr=float(ln.optim.param_groups[0]["lr"]))
-    gen = torch.Generator().manual_seed(0)
-    for _ in range(4):
-        grad = torch.randn(twin.shape, generator=gen)
-        ln.net.flat.grad.copy_(grad)
-        twin.grad = grad.clone()
-        ln.rmsprop_step()
-        reference.step()
-        assert torch.equal(ln.net.flat.detach(), twin.detach())
-    mine, theirs = ln.optim.state_dict(), reference.state_dict()
-    assert mine["param_groups"] == theirs["param_groups"]
-    assert mine["state"].keys() == theirs["state"].keys() == {0}
-    for key, value in theirs["state"][0].items():
-        assert torch.equal(mine["state"][0][key], value), key
-    adam = _jobs(tmp_path, [0], "agent.optimizer=adam")
-    assert not Learners(adam, Rovers(adam)).hand_rmsprop
 
 
 # -- determinism, independence, K-invariance ------------------------------------------------------
@@ -488,18 +539,31 @@ def test_the_launcher_plugin_is_found_outside_the_source_checkout(tmp_path):
 
 @pytest.mark.parametrize("override", ["checkpoint.every_frames=1000", "record.mode=spawn", "env.num_envs=2",
                                       "agent=fast", "eval.stop_rule=fixed_point", "eval.max_steps=0",
-                                      "+agent.torchrl.optimizer.rmsprop.weight_decay=0.01",
-                                      "agent.torchrl.optimizer.rmsprop.lr=0.5",
                                       "replay.torchrl.sampler.alpha=0.1", "replay.samplers.independent=x.Y"])
 def test_settings_the_engine_does_not_run_are_refused_not_ignored(override):
     from hopper_rl.errors import HopperError
-    from hopper_rl.train.vectorized import check_supported
+    from hopper_rl.train.engine import check_supported
 
     check_supported(compose_cfg("record.mode=save"))  # the paper's agent, recorded, runs
     for fine in (("replay=uniform", "agent.lr=0.01"), ("agent=dqn", "replay.alpha=0.3", "agent.optimizer=adam")):
         check_supported(compose_cfg(*fine))  # the keys the TorchRL nodes derive from may change
     with pytest.raises(HopperError, match="hydra/launcher=vectorized does not support"):
         check_supported(compose_cfg(override))
+
+
+def test_the_learners_torchrl_nodes_set_by_hand_are_what_the_engine_builds(tmp_path):
+    # The loss, target updater and optimiser come from agent.torchrl's TorchRL nodes: a node field
+    # set by hand reaches the part (it is neither refused nor ignored).
+    from hopper_rl.train.engine import check_supported
+
+    overrides = ("+agent.torchrl.optimizer.rmsprop.weight_decay=0.01", "agent.torchrl.optimizer.rmsprop.lr=0.5",
+                 "agent.torchrl.target_net_updater.value_network_update_interval=7")
+    check_supported(compose_cfg(*overrides))
+    jobs = _jobs(tmp_path, [0], *overrides)
+    ln = Learners(jobs, Rovers(jobs))
+    group = ln.optim.param_groups[0]
+    assert (group["weight_decay"], group["lr"]) == (0.01, 0.5)
+    assert ln.updater.value_network_update_interval == 7
 
 
 def test_agents_with_different_network_shapes_cannot_share_a_group():
@@ -509,6 +573,6 @@ def test_agents_with_different_network_shapes_cannot_share_a_group():
 
     a = compose_cfg("agent=double_dueling", "agent.layers_per_levels=2").agent
     shallow, deep = make_qnet(a, 8, height_levels=2), make_qnet(a, 8, height_levels=6)
-    BatchedQNet([shallow, make_qnet(a, 8, height_levels=1)], "relu")  # 1 and 2 levels: one layer each
+    StackedQNet([shallow, make_qnet(a, 8, height_levels=1)], "relu")  # 1 and 2 levels: one layer each
     with pytest.raises(HopperError, match="same network shape"):
-        BatchedQNet([shallow, deep], "relu")
+        StackedQNet([shallow, deep], "relu")

@@ -22,11 +22,11 @@ from torchrl.modules import QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
+from hopper_rl.agents.group import GroupDQNLoss, StackedQNet
 from hopper_rl.agents.nodes import build as build_node
 from hopper_rl.errors import HopperError
 
-# The optimisers agent.optimizer names (TorchRL's optimizer/rmsprop, adam, sgd nodes build them;
-# the vectorised engine builds them from this table).
+# The optimisers agent.optimizer names (TorchRL's optimizer/rmsprop, adam, sgd nodes build them).
 OPTIMIZERS = {"rmsprop": torch.optim.RMSprop, "adam": torch.optim.Adam, "sgd": torch.optim.SGD}
 
 
@@ -112,6 +112,8 @@ def dqn_loss(value_network: QValueActor, qnet: nn.Module | None = None, *, gamma
     if qnet is None:
         loss = DQNLoss(value_network, **fields)
         loss.make_value_estimator(ValueEstimators.TD0, gamma=float(gamma))
+    elif isinstance(qnet, StackedQNet):
+        loss = GroupDQNLoss(value_network, qnet, float(gamma), **fields)
     else:
         loss = PlainDQNLoss(value_network, qnet, float(gamma), **fields)
     if keys:
@@ -136,7 +138,7 @@ def make_loss(agent: Any, actor: QValueActor, qnet: nn.Module | None = None) -> 
     loss = build_node("loss", nodes.get("loss"), "agent.torchrl.loss", schema="dqn", value_network=actor, qnet=qnet)
     # TorchRL's node is partial (its loss_module comes from the loss node): bound here, then built
     updater = build_node("target_net_updater", nodes.get("target_net_updater"), "agent.torchrl.target_net_updater",
-                         loss_module=loss)()
+                         schema="hard", loss_module=loss)()
     if qnet is not None:
         loss.bind_target()
     return loss, updater

@@ -8,9 +8,9 @@ Two passes over the sweep. First every job is set up the way Hydra's basic launc
 (``hopper_rl.train.inputs.prepare``: settings, map, reachability). A job with bad input writes
 ``failed.json`` and prints one ``error:`` line, as ``hopper_rl.run`` does, and the others go on;
 ``hopper_rl.run.SweepReport`` makes the sweep exit 2 at the end. Then the good jobs are grouped
-(:func:`hopper_rl.train.vectorized.group_key`: configs equal but for ``seed`` and the map) into
+(:func:`hopper_rl.train.engine.group_key`: configs equal but for ``seed`` and the map) into
 groups of at most ``max_agents`` and each group is trained by one
-:func:`~hopper_rl.train.vectorized.train_group` call, in this process, one group after another.
+:func:`~hopper_rl.train.engine.train_group` call, in this process, one group after another.
 Jobs that differ in anything else (agent, replay, frames, ...) are simply other groups.
 
 ``resume=true``: jobs whose run directory holds a finished checkpoint are not trained again (their
@@ -49,7 +49,7 @@ def _write_json(path: Path, data: Any) -> None:
 @dataclass
 class _Prepared:
     ret: JobReturn
-    job: Any  # hopper_rl.train.vectorized.Job, or None when the job failed on bad input
+    job: Any  # hopper_rl.train.engine.Job, or None when the job failed on bad input
     num: int
 
 
@@ -69,8 +69,8 @@ class VectorizedLauncher(Launcher):
     def _prepare(self, overrides: list[str], idx: int) -> _Prepared:
         """Set the job up as the basic launcher would, checking its inputs in place of training."""
         from hopper_rl.errors import HopperError
+        from hopper_rl.train.engine import Job
         from hopper_rl.train.inputs import prepare
-        from hopper_rl.train.vectorized import Job
 
         assert self.hydra_context is not None and self.config is not None
         sweep_config = self.hydra_context.config_loader.load_sweep_config(self.config, overrides)
@@ -113,7 +113,7 @@ class VectorizedLauncher(Launcher):
 
     def _train(self, prepared: list[_Prepared]) -> None:
         from hopper_rl.errors import HopperError
-        from hopper_rl.train.vectorized import finished_summary, group_key
+        from hopper_rl.train.engine import finished_summary, group_key
 
         todo: dict[str, list[_Prepared]] = {}
         for p in prepared:
@@ -218,7 +218,7 @@ def _run_group(jobs: list) -> tuple:
     import torch
 
     from hopper_rl.errors import HopperError
-    from hopper_rl.train.vectorized import GroupInterrupted, train_group
+    from hopper_rl.train.engine import GroupInterrupted, train_group
 
     torch.set_num_threads(int(jobs[0].cfg.threads))
     try:

@@ -6,18 +6,18 @@ optimizer:                # group optimizer: agent.optimizer picks the option
   rmsprop:
     _target_: torch.optim.RMSprop
     lr: ${....lr}
-    foreach: true         # one multi-tensor kernel per step over the net's small tensors (27 % faster, the same arithmetic)
+    foreach: false        # the engine's Q network is one flat tensor: the single-tensor step is faster (the same arithmetic)
   adam:
     _target_: torch.optim.Adam
     lr: ${....lr}
     eps: 1.0e-8           # torch's own default (TorchRL's AdamConfig has 1e-4): the optimiser stays torch.optim.Adam's
-    foreach: true
+    foreach: false
   sgd:
     _target_: torch.optim.SGD
     lr: ${....lr}
-    foreach: true
+    foreach: false
 target_net_updater:       # target_net_updater/hard: the evaluation net copied into the target net every N learning steps
-  _target_: torchrl.objectives.utils.HardUpdate
+  _target_: hopper_rl.agents.group.GroupHardUpdate   # TorchRL's HardUpdate; its step skips the parameter walk when no copy is due
   value_network_update_interval: ${...target_update_interval}
 loss:                     # loss/dqn's fields (DQNLossConfig), built by our factory: DQNLoss as PlainDQNLoss (its fast forward)
   _target_: hopper_rl.agents.loss.dqn_loss

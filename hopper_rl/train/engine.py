@@ -1,54 +1,51 @@
-"""Many seeds in one process: K independent agents of the paper's family trained in lockstep.
+"""The training engine: K independent agents of the paper's family trained in lockstep, K >= 1.
 
 ``python -m hopper_rl.run -m +exp=terrainB seed='range(16)' hydra/launcher=vectorized`` hands the
-sweep's jobs to :func:`train_group` (through the launcher plugin in ``hydra_plugins/``). Each job
-keeps its own run directory with the files a single-seed run writes (``summary.json``,
-``episodes.csv``, ``evals.csv``, ``checkpoint.pt``, ``recording.rrd``), in the same formats.
+sweep's jobs to :func:`train_group` (through the launcher plugin in ``hydra_plugins/``) as groups
+of K agents. Each job keeps its own run directory with the files a single run writes
+(``summary.json``, ``episodes.csv``, ``evals.csv``, ``checkpoint.pt``, ``recording.rrd``).
 
-What is shared and what is not. Agent k has its own Q network, target network, optimiser state,
-replay memory with its PER priorities, ε, rover, episode counters, evaluations and random stream
-(a ``torch.Generator`` seeded with its job's ``seed`` and nothing else). They are stored stacked
-along a leading agent dimension and stepped by the same tensor ops (``hopper_rl.agents.batched``
-explains why that keeps them independent); nothing one agent does changes another's numbers, and
-an agent's results do not depend on which or how many agents share its group (tested).
+A frame, once for all K agents (:meth:`_GroupRun.loop`):
 
-The algorithm per agent is the single-seed loop's (``hopper_rl/train/loop.py``) for one rover,
-one frame per batch: ε-greedy action (EGreedyModule's schedule, stepped once per update, or per
-frame with ``agent.eps_anneal_per=frame``), one environment step (with ``env.slip``, HopperEnv's
-slip rule), the transition stored with PER's default priority, then ``updates_per_batch``
-Double-DQN / dueling updates on every ``agent.learn_every``-th frame once the memory holds
+    draws      each agent's uniforms from its own torch.Generator (a block of frames at a time)
+    act        ε-greedy on the stacked Q network (hopper_rl.agents.group.StackedQNet)
+    step       every rover through its job's HopperEnv transition table (Rovers)
+    store      GroupReplayBuffer.add: one looked-up transition row per agent (TorchRL ReplayBuffer)
+    learn      GroupReplayBuffer.sample_from -> GroupDQNLoss.terms (TorchRL DQNLoss, [K, B]) ->
+               loss.backward() (autograd) -> torch.optim step -> new PER priorities |td| ->
+               HardUpdate.step (TorchRL's; copies every target_update_interval updates)
+    track      returns, accumulated Qtarget, a CSV row per finished episode
+    evaluate   every eval.every_frames: each agent's greedy path, scored against the oracle
+
+What is shared and what is not. Agent k has its own Q network, target network, optimiser state
+(one ``torch.optim`` over stacked weights is K optimisers: RMSProp, Adam and SGD are
+elementwise), replay memory with its PER priorities, ε, rover, episode counters, evaluations and
+random stream (seeded with its job's ``seed`` and nothing else). The loss is the sum of the
+agents' own losses, so autograd gives each agent its own gradient. At a fixed group shape an
+agent's results do not depend on its companions, bit for bit; across group sizes they agree in
+distribution (batched kernels may sum in another order; README, "Reproducibility").
+
+Per agent the algorithm is the single-seed loop's (``hopper_rl/train/loop.py``) for one rover,
+one frame per batch: the transition stored with PER's default priority, then
+``updates_per_batch`` updates on every ``agent.learn_every``-th frame once the memory holds
 ``max(learning_starts, batch_size)`` transitions (PER's independent draws or, with
-``replay.sampling=segments``, Eq. 17's one draw per equal priority segment; TD0 target
-``r + γ (1 - terminated) Q_target(s', a*)``, loss ``td²`` reduced per
-``agent.loss_reduction`` as DQNLoss does (the PER-weighted average for ``mean``), priorities
-``|td|``, β annealed to ``beta_end``, target copied every ``target_update_interval`` updates),
-greedy evaluations every ``eval.every_frames`` frames. Its random draws come from its own
-stream, not the global generators, so a vectorised run and a single-seed run with the same seed
-are two samples of the same process, not the same numbers.
+``replay.sampling=segments``, Eq. 17's one draw per equal priority segment; β annealed to
+``beta_end``), ε stepped per update (or per frame with ``agent.eps_anneal_per=frame``), with
+``env.slip`` HopperEnv's slip rule. Its random draws come from its own stream, not the global
+generators, so the same seed here and in the single-seed loop are two samples of one process.
 
 The rovers: each job's ``HopperEnv`` supplies its transition and observation tables; the K tables
 are concatenated (agent k's cells are offset by the cells before it), so one gather steps every
 rover, on the same or on different maps. The environment's TorchRL ``step`` would build a
-TensorDict per frame (about a third of a K = 16 step), so its raw tables are used, as the greedy
-evaluation does.
+TensorDict per frame, so its raw tables are used, as the greedy evaluation does.
 
-Why it is fast at one agent (the paper's own configuration): a frame is ~170 tiny torch ops,
-so the cost is their count, not their arithmetic. Each of these removed ops and keeps the
-numbers (tested): every move's replay row is built once (a frame stores one looked-up row);
-``Q_target(s', .)`` comes from a table of every cell's target values, rebuilt at each hard
-update; the just-collected frame rides along in the minibatch's pass for its Qtarget; the
-backward pass and RMSProp are written out; the PER default priority of the next slot is set in
-the update's block refresh; and the loop runs in ``torch.inference_mode``.
+A warm start (``agent.init=PATH``, per job) loads a run's network and target into that agent.
 
-A warm start (``agent.init=PATH``, per job: a sweep may give each seed its own checkpoint) loads a
-run's network and target into that agent before training (``hopper_rl.agents.warm_start``).
-
-Not supported (a one-line error): Q tables and ``agent=fast``'s extras (learning reward,
-duplicate weights, the stopping rule), several rovers per agent, more than one frame per batch,
-and losses other than l2. Interruption (SIGINT/SIGTERM) stops the group at the end of the current
-frame with CSV logs and recordings closed and no checkpoint or summary for its jobs; resuming
-the sweep (``resume=true``) keeps the finished jobs and runs the others again from frame 0, which
-gives the same results (same seeds, same draws).
+Not supported yet (a one-line error): Q tables and ``agent=fast``'s extras (learning reward,
+duplicate weights, the stopping rule), several rovers per agent, more than one frame per batch.
+Interruption (SIGINT/SIGTERM) stops the group at the end of the current frame with CSV logs and
+recordings closed and no checkpoint or summary for its jobs; resuming the sweep
+(``resume=true``) keeps the finished jobs and runs the others again from frame 0.
 """
 
 from __future__ import annotations
@@ -69,9 +66,9 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.checkpoint import StopOnSignal
 from tqdm import tqdm
 
-from hopper_rl.agents import anneal_beta, make_qnet
-from hopper_rl.agents.batched import BatchedPrioritizedSampler, BatchedQNet, BatchedReplay
-from hopper_rl.agents.loss import OPTIMIZERS
+from hopper_rl.agents import anneal_beta, make_actor, make_loss, make_optimizer, make_qnet
+from hopper_rl.agents.batched import BatchedPrioritizedSampler
+from hopper_rl.agents.group import BatchedUniformSampler, GroupReplayBuffer, StackedQNet, TransitionFields
 from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.agents.segment_sampler import BatchedSegmentSampler
 from hopper_rl.agents.warm_start import warm_start
@@ -136,9 +133,6 @@ def check_supported(cfg: DictConfig) -> None:
         (cfg.eval.get("max_steps") is not None, f"eval.max_steps={cfg.eval.get('max_steps')}"),
         (int(cfg.env.num_envs) != 1, f"env.num_envs={cfg.env.num_envs} (one rover per agent)"),
         (int(cfg.collector.steps_per_batch) != 1, "collector.steps_per_batch != 1"),
-        (str(a.loss) != "l2", f"agent.loss={a.loss} (l2 only)"),
-        (str(a.get("loss_reduction", "mean")) not in ("mean", "sum"), "agent.loss_reduction"),
-        (str(a.optimizer) not in OPTIMIZERS, f"agent.optimizer={a.optimizer}"),
         # no mid-run checkpoints: an interrupted group is trained again from frame 0 (see above)
         (int(cfg.checkpoint.every_frames) != 0, f"checkpoint.every_frames={cfg.checkpoint.every_frames}"),
         # K live viewers (spawn) or K servers on one port (serve) are not what a sweep wants
@@ -151,16 +145,18 @@ def check_supported(cfg: DictConfig) -> None:
 
 
 def hand_set_torchrl_nodes(cfg: DictConfig) -> list[str]:
-    """The TorchRL ConfigStore nodes (``agent.torchrl``, ``replay.torchrl``, ``replay.samplers``)
-    that differ from what ``conf/`` ships. This engine builds its own batched parts from the keys
-    those nodes are derived from, so a node set by hand (``+agent.torchrl.optimizer.rmsprop.
-    weight_decay=...``) would be ignored here: refused instead, by name."""
+    """The replay's TorchRL ConfigStore nodes (``replay.torchrl``, ``replay.samplers``) that differ
+    from what ``conf/`` ships. The engine builds its batched replay from the keys those nodes are
+    derived from, so a node set by hand would be ignored here: refused instead, by name. (The
+    loss, target updater and optimiser are built from ``agent.torchrl``'s nodes themselves.)"""
     replay_file = Path(CONFIG_DIR) / "replay" / f"{cfg.replay.kind}.yaml"
     agent_nodes = OmegaConf.load(Path(CONFIG_DIR) / "agent" / "torchrl" / "dqn.yaml")
     shipped = {"agent": OmegaConf.create({"torchrl": agent_nodes}),  # agent/*.yaml pull it in as agent.torchrl
                "replay": OmegaConf.load(replay_file) if replay_file.is_file() else OmegaConf.create()}
     changed = []
     for key in DERIVED_KEYS:
+        if key.startswith("agent."):
+            continue
         group, name = key.split(".")
         node, ref = cfg[group].get(name), shipped[group].get(name)
         as_set = None if node is None else OmegaConf.to_container(node, resolve=False)
@@ -271,7 +267,8 @@ class Rovers:
 
 
 class Learners:
-    """The K agents' learning state: networks, optimiser, replay memories, ε and counters."""
+    """The K agents' learning state: the stacked Q network inside TorchRL's loss, target updater,
+    optimiser and replay buffer (:mod:`hopper_rl.agents.group`), ε and counters."""
 
     def __init__(self, jobs: list[Job], rovers: Rovers) -> None:
         cfg = jobs[0].cfg
@@ -288,53 +285,35 @@ class Learners:
                 targets[-1] = copy.deepcopy(nets[-1])
                 warm_start(nets[-1], j.cfg.agent.init, j.inputs.terrain, j.cfg.agent, j.cfg.env, target=targets[-1])
         k = len(jobs)
-        self.net = BatchedQNet(nets, str(a.activation))
-        self.target = BatchedQNet(targets, str(a.activation)).requires_grad_(False)
-        self.optim = OPTIMIZERS[str(a.optimizer)]([self.net.flat], lr=float(a.lr))
-        # The paper's optimiser, RMSProp with torch's defaults (no momentum, not centred, no weight
-        # decay), is stepped by :meth:`rmsprop_step`: torch.optim.RMSprop's own arithmetic on its own
-        # state tensors, without its step() wrapper (hooks, profiler record, per-group Python),
-        # which cost ~0.2 ms of a ~1 ms frame at K = 1 against ~0.02 ms for the five ops. The
-        # optimiser object stays the owner of the state (state_dict / checkpoints unchanged).
-        group = self.optim.param_groups[0]
-        self.hand_rmsprop = isinstance(self.optim, torch.optim.RMSprop) and not (
-            group["momentum"] or group["centered"] or group["weight_decay"] or group["maximize"])
-        self.flat_data = self.net.flat.detach()  # the weights without autograd (in-place updates)
-        self.double, self.gamma = bool(a.double), float(a.gamma)
-        self.mean = str(a.get("loss_reduction", "mean")) == "mean"
-        self.batch_size, self.interval = int(a.batch_size), int(a.target_update_interval)
+        self.net = StackedQNet(nets, str(a.activation))
+        actor = make_actor(self.net, rovers.envs[0].action_spec_unbatched)
+        self.loss, self.updater = make_loss(a, actor, self.net)  # GroupDQNLoss + HardUpdate (TorchRL's nodes)
+        with torch.no_grad():  # the target starts as the online net, or as the warm start's target
+            self.loss.target.flat.copy_(self.net.flat_from([t.state_dict() for t in targets]))
+        self.optim = make_optimizer(a, self.loss)
+        self.gamma = float(a.gamma)
+        self.batch_size = int(a.batch_size)
         self.updates_per_frame = int(a.updates_per_batch)
         self.learning_starts = max(int(a.learning_starts), self.batch_size)
         # cadence and ε schedule as the single-seed loop's (hopper_rl.train.loop.learn)
         self.learn_every = int(a.get("learn_every", 1))
         self.eps_per_frame = str(a.get("eps_anneal_per", "update")) == "frame"
-        sampler = None
         if r.kind == "prioritized":  # replay.sampling: TorchRL's independent draws, or Eq. 17's segments
             segments = r.get("sampling", "independent") == "segments"
             kind = BatchedSegmentSampler if segments else BatchedPrioritizedSampler
             sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
-        self.replay = BatchedReplay(k, int(r.size), obs_dim, self.batch_size, sampler)
+        else:
+            sampler = BatchedUniformSampler()
+        self.fields = TransitionFields(obs_dim)
+        self.replay = GroupReplayBuffer(k, int(r.size), self.fields.width, self.batch_size, sampler)
         # every move's replay row (cell * 4 + action, Rovers' flat order), so storing a frame is one
         # look-up and one write instead of a write per field (size: 4 rows per cell, small beside
         # the replay memory's capacity rows)
-        if int(rovers.obs.shape[0]) >= 2**24:
-            raise HopperError("a vectorised group holds at most 2**24 cells in all (stored as float32)")
         discount = self.gamma * (1.0 - rovers.flat_terminal.float())  # TD target: r + discount * Q_target(s', a*)
-        self.transitions = self.replay.rows(
+        self.transitions = self.fields.rows(
             rovers.obs.repeat_interleave(NUM_ACTIONS, 0), torch.arange(NUM_ACTIONS).repeat(len(rovers.obs)),
-            rovers.flat_reward, rovers.obs[rovers.flat_next], rovers.flat_next, discount)
+            rovers.flat_reward, rovers.obs[rovers.flat_next], discount)
         self.slips = rovers.slips
-        # The target network changes only every target_update_interval updates, and a transition's
-        # next observation is a function of its next cell: so Q_target(s', .) is looked up in a
-        # table of every cell's target values, recomputed at each hard update (one forward over
-        # all cells every 300 updates for the paper) instead of a forward pass over the minibatch's
-        # next states at every update. Equal to that pass up to float rounding (bit for bit for
-        # minibatch-sized passes on this machine: learning unchanged; a one-row pass, as for the
-        # Qtarget of frames before learning starts, can differ in the last bit).
-        self.cell_obs = rovers.eval_obs  # [K, cells (padded), D]
-        self.cell_agent = torch.cat([torch.full((e.observations.shape[0],), k) for k, e in enumerate(rovers.envs)])
-        self.cell_local = torch.cat([torch.arange(e.observations.shape[0]) for e in rovers.envs])
-        self.refresh_target_table()
         self.eps_init = torch.tensor(float(a.eps_init), dtype=torch.float32)
         self.eps_end = torch.tensor(float(a.eps_end), dtype=torch.float32)
         self.eps_delta = (self.eps_init - self.eps_end) / int(a.eps_anneal_steps)  # as EGreedyModule.step
@@ -346,17 +325,11 @@ class Learners:
         """EGreedyModule.step's arithmetic: ε down by one step, not below ``eps_end``."""
         self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
 
+    @torch.no_grad()
     def act(self, obs: torch.Tensor, coin: torch.Tensor, random_action: torch.Tensor) -> torch.Tensor:
         """ε-greedy actions ``[K]``: ``random_action`` (long) where ``coin < ε``, else the greedy one."""
-        greedy = self.net.forward(obs.unsqueeze(1)).squeeze(1).argmax(-1)
+        greedy = self.net(obs.unsqueeze(1)).squeeze(1).argmax(-1)
         return torch.where(coin < self.eps, random_action, greedy)
-
-    def refresh_target_table(self) -> None:
-        """Every cell's target values (flat ``[cells * 4]``, global cell order) and, for plain
-        DQN, their maxima (``[cells]``): call after every change of the target network."""
-        q = self.target.forward(self.cell_obs)[self.cell_agent, self.cell_local]  # not Module.__call__
-        self.target_table = q.reshape(-1)
-        self.target_best = q.amax(-1)
 
     def store(self, moves: torch.Tensor, action: torch.Tensor) -> tuple[int, torch.Tensor, torch.Tensor]:
         """Store the frame's transitions (``moves``: the executed moves, :meth:`Rovers.step`;
@@ -364,89 +337,43 @@ class Learners:
         next observations ``[K, D]`` and the discounts ``[K]`` stored."""
         row = self.transitions.index_select(0, moves)
         if self.slips:  # the agent learns from the action it chose, the move from the one executed
-            row[:, self.replay.action_column] = action
-        return self.replay.store(row), row[:, self.replay.next_obs_columns], row[:, -1]
+            row[:, self.fields.action_column] = action
+        return self.replay.add(row), row[:, self.fields.next_obs_columns], row[:, -1]
 
-    def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, next_cell: torch.Tensor,
-                  discount: torch.Tensor, q_next: torch.Tensor | None = None) -> torch.Tensor:
-        """``r + γ (1 - terminated) Q_target(s', a*)``; ``next_obs [K, n, D]``, the rest ``[K, n]``
-        (``next_cell`` the global cell of s', ``discount`` ``γ (1 - terminated)``, as the replay
-        memory stores them); ``q_next``: the online ``Q(s', .)`` if already computed (Double DQN's chooser)."""
-        if self.double:  # a* = argmax of the online net, valued by the target net
-            chooser = self.net.forward(next_obs) if q_next is None else q_next
-            best = self.target_table.take(torch.add(chooser.argmax(-1), next_cell, alpha=NUM_ACTIONS))
-        else:  # a* = argmax of the target net itself: its maximum
-            best = self.target_best.take(next_cell)
-        return reward + discount * best
+    def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, discount: torch.Tensor) -> torch.Tensor:
+        """``r + γ (1 - terminated) Q_target(s', a*)`` under the current networks (the loss's);
+        ``next_obs [K, n, D]``, the rest ``[K, n]``."""
+        return self.loss.td_target(reward, next_obs, discount)
 
     def learn(self, uniform: torch.Tensor, new_slot: int | None) -> torch.Tensor | None:
         """One update of every agent from its own minibatch (``uniform [K, B]``); with ``new_slot``,
         the replay slot of the frame just collected, also returns that frame's TD target under the
-        pre-update networks (the accumulated Qtarget), from the same pass as the minibatch's next states."""
-        loss, y = self.update(uniform, new_slot)
+        pre-update networks (the accumulated Qtarget), from the same pass as the minibatch's."""
+        index, rows, weight = self.replay.sample_from(uniform, new_slot)
+        f = self.fields.view(rows)
+        b = self.batch_size
+        loss, per_agent, y, td = self.loss.terms(f["obs"], f["action"][:, :b], f["reward"], f["next_obs"],
+                                                 f["discount"], weight, rides=rows.shape[1] - b)
+        self.optim.zero_grad()
+        loss.backward()
+        self.optim.step()
+        if self.replay.prioritized:
+            self.replay.update_priority(index, td.abs())
+        self.updater.step()  # TorchRL's HardUpdate: copies on every target_update_interval-th call
         self.updates += 1
         if not self.eps_per_frame:  # EGreedyModule.step per update; eps_anneal_per=frame: per frame (the loop)
             self.step_eps()
-        if self.updates % self.interval == 0:
-            self.target.copy_(self.net)
-            self.refresh_target_table()
-        self.loss_sum += loss.double()
-        return None if new_slot is None else y[:, self.batch_size]
-
-    def update(self, uniform: torch.Tensor, new_slot: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """The arithmetic of one update, tensors in and out: sample, TD targets, loss, gradient,
-        optimiser step, new priorities. Returns ``(loss [K], TD targets [K, B (+1)])``."""
-        b = self.batch_size
-        # the frame just collected (new_slot) rides along as row B of the batch: its TD target comes
-        # from the same target pass; only the first B rows enter the loss
-        index, batch, weight = self.replay.sample(uniform, new_slot)
-        s, nexts, action = batch["obs"], batch["next_obs"], batch["action"][:, :b]
-        reward, discount, next_cell = batch["reward"], batch["discount"], batch["next_cell"]
-        # Double DQN's chooser Q(s', .) comes from the same online pass as Q(s, .): one forward
-        # over [s; s'] whose first b rows the backward pass uses
-        q_all, inputs = self.net.forward_cached(torch.cat([s, nexts], 1) if self.double else s)
-        y = self.td_target(reward, nexts, next_cell, discount, q_all[:, s.shape[1]:] if self.double else None)
-        td = q_all[:, :b].gather(-1, action.unsqueeze(-1)).squeeze(-1) - y[:, :b]
-        # DQNLoss's reduction (torchrl.objectives.utils._reduce): with importance weights, "mean"
-        # is the weighted average sum(w * td^2) / sum(w), "sum" is sum(w * td^2); d_td its derivative
-        sq = td * td
-        if weight is None:
-            loss, d_td = (sq.mean(1), td * (2.0 / b)) if self.mean else (sq.sum(1), td * 2.0)
-        else:
-            total = weight.sum(1, keepdim=True) if self.mean else 1.0
-            loss = (sq * weight).sum(1, keepdim=True).div_(total).squeeze(1)
-            d_td = td * weight * 2.0 / total
-        d_q = torch.zeros_like(q_all[:, :b]).scatter_(-1, action.unsqueeze(-1), d_td.unsqueeze(-1))
-        self.net.backward(inputs, d_q)
-        if self.hand_rmsprop:
-            self.rmsprop_step()
-        else:
-            self.optim.step()
-        self.net.refresh()
-        if self.replay.sampler is not None:
-            self.replay.update_priority(index, td.abs())
-        return loss, y
-
-    def rmsprop_step(self) -> None:
-        """One ``torch.optim.RMSprop`` step (``_single_tensor_rmsprop`` without momentum, centring or
-        weight decay), op for op, on the optimiser's state: the same numbers, bit for bit (tested)."""
-        group, grad = self.optim.param_groups[0], self.net.flat.grad
-        state = self.optim.state[self.net.flat]
-        if not state:  # torch.optim.RMSprop's lazy initialisation
-            state["step"] = torch.zeros((), dtype=torch.get_default_dtype())
-            state["square_avg"] = torch.zeros_like(self.flat_data, memory_format=torch.preserve_format)
-        state["step"] += 1
-        alpha = group["alpha"]
-        avg = state["square_avg"].mul_(alpha).addcmul_(grad, grad, value=1 - alpha).sqrt().add_(group["eps"])
-        self.flat_data.addcdiv_(grad, avg, value=-group["lr"])
+        self.loss_sum += per_agent.double()
+        return None if new_slot is None else y[:, b]
 
     def optimizer_state_of(self, k: int) -> dict:
         """Agent k's slice of the optimiser state, in ``torch.optim``'s format for its own network
         (parameters in ``state_dict`` order)."""
         state = self.optim.state_dict()
         flat_state = state["state"].get(0, {})
-        sliced = {name: self.net.tensors_of(k, t) for name, t in flat_state.items()
-                  if isinstance(t, torch.Tensor) and t.shape == self.net.flat.shape}
+        shape = self.net.flat.shape
+        sliced = {name: self.net.state_dict_of(k, t) for name, t in flat_state.items()
+                  if isinstance(t, torch.Tensor) and t.shape == shape}
         keys = list(self.net.state_dict_of(k))
         per_param = {i: {**{n: v.clone() for n, v in flat_state.items() if n not in sliced},
                          **{n: sliced[n][key] for n in sliced}} for i, key in enumerate(keys)}
@@ -512,12 +439,7 @@ def train_group(jobs: list[Job]) -> list[dict]:
     try:
         with StopOnSignal() as stop:
             run = _GroupRun(jobs, rovers, learners, logs, stop)
-            # Nothing in the loop needs autograd (the backward pass is written out), and inference
-            # mode skips its per-op bookkeeping (view tracking, version counters): ~170 small ops
-            # per frame at one agent, so this made the paper agent's frames ~25 % faster (paired
-            # chunks, same process). Tensors made in the loop are read, never updated, after it.
-            with torch.inference_mode():
-                run.loop()
+            run.loop()
         if stop.requested and run.frames < run.total:
             raise GroupInterrupted(str(stop.signal_name), run.frames, run.total)
         summaries = run.finish()
@@ -588,7 +510,7 @@ class _GroupRun:
             learning = len(ln.replay) >= ln.learning_starts
             if learning and ln.updates_per_frame and self.frames % ln.learn_every == 0:
                 b = ln.batch_size
-                if ln.replay.sampler is not None:
+                if ln.replay.prioritized:
                     anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
                 for i in range(ln.updates_per_frame):
                     out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], slot if i == 0 else None)
@@ -596,7 +518,7 @@ class _GroupRun:
             if learning and ln.eps_per_frame:  # agent.eps_anneal_per=frame: ε stepped once per frame
                 ln.step_eps()
             if y is None:
-                y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), nxt[:, None], discount[:, None])
+                y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), discount[:, None])
                 y = y.squeeze(1)
             if self.track(reward, y, nxt, success, done):  # an episode ended: new start cells there
                 rv.state = torch.where(done, rv.draw_start(u[:, 2]), nxt)
@@ -693,7 +615,7 @@ def _save(job: Job, log: AgentLog, learners: Learners, k: int, summary: dict, ob
     """The job's final checkpoint (loads into ``hopper_rl.evaluate`` like any other) and summary."""
     atomic_save({
         "format": FORMAT, "config": OmegaConf.to_container(job.cfg, resolve=True),
-        "qnet": learners.net.state_dict_of(k), "target": learners.target.state_dict_of(k),
+        "qnet": learners.net.state_dict_of(k), "target": learners.net.state_dict_of(k, learners.loss.target.flat),
         "optimizer": learners.optimizer_state_of(k), "epsilon": float(learners.eps[k]),
         "frames": summary["frames"], "episodes": log.episodes, "obs_dim": obs_dim,
         "terrain": terrain_state(job.inputs.terrain), "status": "finished", "signal": None,
