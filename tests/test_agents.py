@@ -214,7 +214,8 @@ def _run(*overrides: str):
     """A loop Run on the tiny map (no files written: it never enters run_loop)."""
     from hopper_rl.train.build import build
     from hopper_rl.train.inputs import prepare
-    from hopper_rl.train.loop import Run, Settings, StopOnSignal
+    from hopper_rl.train.interrupt import StopOnSignal
+    from hopper_rl.train.loop import Run, Settings
     from hopper_rl.train.state import RunState
 
     cfg = compose_cfg("agent=double_dueling", "replay=prioritized", *TINY, "agent.learning_starts=0", *overrides)

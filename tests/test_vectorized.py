@@ -23,7 +23,7 @@ from hopper_rl.agents.batched import BatchedPrioritizedSampler
 from hopper_rl.agents.group import BatchedUniformSampler, GroupReplayBuffer, StackedQNet
 from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.env import make_env
-from hopper_rl.train.engine import Job, Learners, Rovers, train_group
+from hopper_rl.train.engine import Job, Learners, Rovers, job_status, train_group
 from hopper_rl.train.inputs import prepare
 
 TIMING = ("wall_seconds", "frames_per_second", "vectorized")
@@ -385,6 +385,8 @@ def test_td_targets_come_from_the_target_network_of_the_time(tmp_path, agent):
 # -- determinism, independence, K-invariance ------------------------------------------------------
 def _results(jobs: list[Job]) -> dict[int, tuple[dict, list[dict], list[dict]]]:
     out = {}
+    for job in jobs:
+        assert job_status(job) is None  # to be trained: fresh, or continued from job.resume
     for job, summary in zip(jobs, train_group(jobs), strict=True):
         s = {k: v for k, v in summary.items() if k not in TIMING}
         if s["first_success"]:
@@ -576,3 +578,95 @@ def test_agents_with_different_network_shapes_cannot_share_a_group():
     StackedQNet([shallow, make_qnet(a, 8, height_levels=1)], "relu")  # 1 and 2 levels: one layer each
     with pytest.raises(HopperError, match="same network shape"):
         StackedQNet([shallow, deep], "relu")
+
+
+# -- checkpoints and resume of a whole group ----------------------------------------------------
+def _strip(rows: dict) -> dict:
+    return {seed: ({k: v for k, v in s.items() if k not in ("run_name", "first_success", "resumes")}, e, v)
+            for seed, (s, e, v) in rows.items()}
+
+
+def test_an_interrupted_group_resumes_to_the_uninterrupted_groups_results(tmp_path):
+    # Three agents in one group (the CLI, one process), SIGTERM at a random moment of training:
+    # exit 143, a resumable checkpoint per job at the frame it stopped; resume=true trains only the
+    # frames left (the bar starts there) and ends with the uninterrupted group's episodes,
+    # evaluations and summaries, bit for bit (the same group: README, "Reproducibility").
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    frames = ["collector.total_frames=4000", "eval.every_frames=500", "agent.learning_starts=100"]
+    d = tmp_path / "sweep"
+    args = ["-m", *TINY, "seed=0,1,2", "hydra/launcher=vectorized", *frames, "progress=false",
+            "record.mode=save", f"hydra.sweep.dir={d}"]
+    proc = subprocess.Popen([sys.executable, "-m", "hopper_rl.run", *args], cwd=Path(__file__).parents[1],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while not (d / "2" / "episodes.csv").exists() or (d / "2" / "episodes.csv").stat().st_size < 200:
+        assert proc.poll() is None and time.time() < deadline, proc.communicate()[1][-3000:]
+        time.sleep(0.05)
+    time.sleep(random.uniform(0.0, 1.5))
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 143 and "Traceback" not in err, err[-3000:]
+    stopped = [torch.load(d / str(i) / "checkpoint.pt", weights_only=True) for i in range(3)]
+    assert {c["status"] for c in stopped} == {"interrupted"} and len({c["frames"] for c in stopped}) == 1
+    assert 0 < stopped[0]["frames"] < 4000 and not (d / "0" / "summary.json").exists()
+    again = run_module("hopper_rl.run", *args, "resume=true")
+    assert again.returncode == 0, again.stderr[-3000:]
+    for i in range(3):
+        s = json.loads((d / str(i) / "summary.json").read_text())
+        assert s["resumes"] == 1 and s["frames"] == 4000
+        assert (d / str(i) / "recording.resume1.rrd").exists()
+    jobs = _jobs(tmp_path / "whole", [0, 1, 2], *frames[:1])
+    whole = _results(jobs)
+    resumed = {}
+    for i in range(3):
+        job = Job(jobs[i].cfg, d / str(i), f"seed={i}", jobs[i].inputs)
+        s = json.loads((job.run_dir / "summary.json").read_text())
+        s = {k: v for k, v in s.items() if k not in TIMING}
+        rows = {}
+        for name in ("episodes", "evals"):
+            with (job.run_dir / f"{name}.csv").open() as f:
+                rows[name] = [{k: v for k, v in r.items() if k != "seconds"} for r in csv.DictReader(f)]
+        resumed[i] = (s, rows["episodes"], rows["evals"])
+    assert _strip(resumed) == _strip(whole)
+    assert [r[0]["first_success"]["frames"] if r[0]["first_success"] else None for r in resumed.values()] == \
+        [r[0]["first_success"]["frames"] if r[0]["first_success"] else None for r in whole.values()]
+
+
+def test_periodic_checkpoints_resume_like_an_interruption(tmp_path):
+    # checkpoint.every_frames: a hard kill after a periodic checkpoint is simulated by resuming from
+    # it (the rows logged after it are dropped first); the group ends as the uninterrupted one
+    frames = ("collector.total_frames=1500", "checkpoint.every_frames=700")
+    whole = _results(_jobs(tmp_path / "a", [0, 1], *frames))
+    # train the group once more, keeping a copy of the periodic checkpoint of frame 700
+    import shutil
+
+    from hopper_rl.train import engine
+
+    saved = {}
+    original = engine._GroupRun.checkpoint
+
+    def keep(self, status, k=None, summary=None):
+        original(self, status, k, summary)
+        if status == "periodic" and self.frames == 700:
+            for j in self.jobs:
+                shutil.copy(j.run_dir / "checkpoint.pt", j.run_dir / "periodic.pt")
+                saved[j.run_dir] = True
+    engine._GroupRun.checkpoint = keep
+    jobs = _jobs(tmp_path / "b", [0, 1], *frames)
+    try:
+        train_group(jobs)
+    finally:
+        engine._GroupRun.checkpoint = original
+    assert len(saved) == 2
+    # then the state a kill right after that checkpoint leaves: that checkpoint, no summary, and
+    # CSV rows logged after it (they are dropped on resume, since those frames are trained again)
+    for j in jobs:
+        shutil.copy(j.run_dir / "periodic.pt", j.run_dir / "checkpoint.pt")
+        (j.run_dir / "summary.json").unlink()
+    resumed = _results(_jobs(tmp_path / "b", [0, 1], *frames, "resume=true"))
+    assert _strip(resumed) == _strip(whole)

@@ -43,9 +43,14 @@ A warm start (``agent.init=PATH``, per job) loads a run's network and target int
 
 Not supported yet (a one-line error): Q tables and ``agent=fast``'s extras (learning reward,
 duplicate weights, the stopping rule), several rovers per agent, more than one frame per batch.
-Interruption (SIGINT/SIGTERM) stops the group at the end of the current frame with CSV logs and
-recordings closed and no checkpoint or summary for its jobs; resuming the sweep
-(``resume=true``) keeps the finished jobs and runs the others again from frame 0.
+Checkpoints and resume: SIGINT/SIGTERM stops the group at the end of the current frame; every
+job then gets a resumable ``checkpoint.pt`` (``status: interrupted``) holding its agent's slice of
+the group's state (networks, optimiser, ε, replay memory with priorities, rover and episode in
+progress, random stream, counters, evaluations), and :class:`GroupInterrupted` is raised;
+``checkpoint.every_frames`` adds periodic ones (against a hard kill). ``resume=true``
+(:func:`job_status`) puts the same group back together (:func:`resume_key`) and continues it to
+``collector.total_frames``: the same results as the uninterrupted group, bit for bit (tested),
+timings aside. Checkpoints hold tensors and plain containers only.
 """
 
 from __future__ import annotations
@@ -63,7 +68,6 @@ from typing import Any
 
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.checkpoint import StopOnSignal
 from tqdm import tqdm
 
 from hopper_rl.agents import anneal_beta, make_actor, make_loss, make_optimizer, make_qnet
@@ -76,15 +80,17 @@ from hopper_rl.config import CONFIG_DIR, DERIVED_KEYS
 from hopper_rl.env import make_env
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
-from hopper_rl.record import make_recorder
 from hopper_rl.train.checkpoint import FORMAT, atomic_save, config_changes, load_checkpoint, terrain_state
 from hopper_rl.train.evaluation import greedy_rollout, oracle_scores
 from hopper_rl.train.inputs import Inputs
-from hopper_rl.train.metrics import EPISODE_FIELDS, EVAL_FIELDS, Convergence, CsvLog
+from hopper_rl.train.interrupt import StopOnSignal
+from hopper_rl.train.metrics import Convergence
+from hopper_rl.train.sinks import EPISODES_CSV, EVALS_CSV, Sinks, check_csv_rows
 
-__all__ = ["GroupInterrupted", "Job", "finished_summary", "group_key", "train_group"]
+__all__ = ["GroupInterrupted", "Job", "group_key", "job_status", "resume_key", "train_group"]
 
 CHECKPOINT = "checkpoint.pt"
+ENGINE = "hopper_rl.engine/1"  # the resume state's format: checkpoints this engine can continue
 SUMMARY = "summary.json"
 # Keys that may differ between the jobs of one group: each agent has its own seed and its own map.
 PER_AGENT_KEYS = ("seed", "terrain")
@@ -100,10 +106,11 @@ class Job:
     run_dir: Path
     run_name: str
     inputs: Inputs
+    resume: dict | None = None  # the checkpoint it continues from (job_status), or None: a fresh start
 
 
 class GroupInterrupted(BaseException):
-    """SIGINT/SIGTERM stopped a group; its unfinished jobs have no checkpoint or summary.
+    """SIGINT/SIGTERM stopped a group; each of its jobs has a resumable checkpoint.
 
     A ``BaseException`` like ``KeyboardInterrupt``: Hydra's job runner must not swallow it."""
 
@@ -133,8 +140,6 @@ def check_supported(cfg: DictConfig) -> None:
         (cfg.eval.get("max_steps") is not None, f"eval.max_steps={cfg.eval.get('max_steps')}"),
         (int(cfg.env.num_envs) != 1, f"env.num_envs={cfg.env.num_envs} (one rover per agent)"),
         (int(cfg.collector.steps_per_batch) != 1, "collector.steps_per_batch != 1"),
-        # no mid-run checkpoints: an interrupted group is trained again from frame 0 (see above)
-        (int(cfg.checkpoint.every_frames) != 0, f"checkpoint.every_frames={cfg.checkpoint.every_frames}"),
         # K live viewers (spawn) or K servers on one port (serve) are not what a sweep wants
         (str(cfg.record.mode).lower() not in ("off", "save"), f"record.mode={cfg.record.mode} (off or save)"),
     ]
@@ -171,38 +176,62 @@ def write_json(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-def finished_summary(job: Job) -> dict | None:
-    """The job's summary if ``resume=true`` finds it finished (it is then not trained again);
-    None if it is to be trained. Refuses, like the single-seed loop, a directory holding another
-    launcher's unfinished run (it cannot be continued here) or a finished one whose settings or map
-    differ from this job's."""
+def job_status(job: Job) -> dict | None:
+    """Read the job's run directory before training. Returns the summary when ``resume=true`` finds
+    the job finished (it is then not trained again); otherwise None, with :attr:`Job.resume` set to
+    the checkpoint an interrupted or periodically saved run continues from (``resume=true``), or
+    left None for a fresh start.
+
+    Refuses, with one line: a fresh start in a directory holding an unfinished run (forgetting
+    ``resume=true`` must not overwrite a night's work); a resume whose settings (but
+    ``record.*``, ``checkpoint.*``, ``progress``, ``threads``) or map differ from the checkpoint's;
+    an unfinished checkpoint this engine did not write."""
     path, resume = job.run_dir / CHECKPOINT, bool(job.cfg.get("resume", False))
     if not path.exists():
+        if resume:
+            print(f"resume: no {CHECKPOINT} in {job.run_dir}; starting from the beginning", file=sys.stderr)
         return None
     try:
         ckpt = load_checkpoint(path)
     except HopperError:
         if resume:
             raise
-        return None
+        return None  # a fresh run replaces whatever that file was
     status = ckpt.get("status", "finished")
-    if status != "finished":
-        how = ("resume it without hydra/launcher=vectorized" if resume
-               else "add resume=true and drop hydra/launcher=vectorized to continue it")
-        raise HopperError(f"{path} holds an unfinished single-seed run ({status} at frame {ckpt.get('frames')}): {how}")
     if not resume:
+        if status != "finished":
+            raise HopperError(f"{path} holds an unfinished run ({status} at frame {ckpt.get('frames')}): add "
+                              f"resume=true to continue it, or choose another run directory")
         return None
     changes = config_changes(ckpt["config"], OmegaConf.to_container(job.cfg, resolve=True))
     if changes:
-        raise HopperError(f"cannot resume {path}: settings differ from the checkpoint's ({'; '.join(changes[:3])})")
+        shown = "; ".join(changes[:3]) + (f"; and {len(changes) - 3} more" if len(changes) > 3 else "")
+        raise HopperError(f"cannot resume {path}: settings differ from the checkpoint's ({shown})")
     if ckpt["terrain"] != terrain_state(job.inputs.terrain):
         raise HopperError(f"cannot resume {path}: the terrain differs from the checkpoint's (map file changed?)")
-    summary = ckpt.get("summary")
-    if summary is None:
-        raise HopperError(f"{path}: finished checkpoint without a summary")
-    if not (job.run_dir / SUMMARY).exists():
-        write_json(job.run_dir / SUMMARY, summary)
-    return summary
+    if status == "finished":
+        print(f"resume: the run in {job.run_dir} has finished; nothing to do", file=sys.stderr)
+        summary = ckpt.get("summary")
+        if not isinstance(summary, dict):
+            raise HopperError(f"{path}: finished checkpoint without a summary")
+        if not (job.run_dir / SUMMARY).exists():  # killed between the final checkpoint and the summary
+            write_json(job.run_dir / SUMMARY, summary)
+        return summary
+    state = ckpt.get("resume")
+    if not isinstance(state, dict) or state.get("engine") != ENGINE:
+        raise HopperError(f"{path}: damaged checkpoint, or an unfinished run of an earlier version of the "
+                          f"training code: it cannot be continued (train it again without resume=true)")
+    job.resume = ckpt
+    return None
+
+
+def resume_key(job: Job) -> str:
+    """Jobs resumed together must continue the group they were trained in (same frame, same
+    companions): the group's members and frame, or "" for a fresh start."""
+    if job.resume is None:
+        return ""
+    state = job.resume["resume"]
+    return json.dumps({"frames": state["frames"], "members": state["group"]["members"]})
 
 
 class Rovers:
@@ -380,38 +409,91 @@ class Learners:
         return {"state": per_param, "param_groups": [{**g, "params": list(range(len(keys)))}
                                                      for g in state["param_groups"]]}
 
+    # -- one agent's slice of the learning state, for its checkpoint -------------------------------
+    def state_of(self, k: int) -> dict:
+        """Agent k's learning state as tensors and plain containers (``torch.load(weights_only=True)``)."""
+        replay, sampler = self.replay, self.replay.sampler
+        return {"qnet": self.net.state_dict_of(k), "target": self.net.state_dict_of(k, self.loss.target.flat),
+                "optimizer": self.optimizer_state_of(k), "epsilon": float(self.eps[k]),
+                "updates": self.updates, "target_counter": int(self.updater.counter),
+                "loss_sum": float(self.loss_sum[k]),
+                "replay": {"data": replay.storage.data[k, : len(replay)].clone(), "size": len(replay),
+                           "cursor": replay.cursor, "sampler": sampler_state_of(sampler, k)}}
+
+    def load_states(self, states: list[dict]) -> None:
+        """Put the K agents back where their checkpoints (:meth:`state_of`) left them."""
+        with torch.no_grad():
+            self.net.flat.copy_(self.net.flat_from([s["qnet"] for s in states]))
+            self.loss.target.flat.copy_(self.net.flat_from([s["target"] for s in states]))
+        self.load_optimizer_states([s["optimizer"] for s in states])
+        self.eps = torch.tensor([s["epsilon"] for s in states], dtype=torch.float32)
+        self.updates = int(states[0]["updates"])
+        self.updater.counter = int(states[0]["target_counter"])
+        self.loss_sum = torch.tensor([s["loss_sum"] for s in states], dtype=torch.float64)
+        size = int(states[0]["replay"]["size"])
+        self.replay.load_state_dict({
+            "storage": {"data": torch.stack([s["replay"]["data"] for s in states]), "size": size},
+            "sampler": stack_sampler_states(self.replay.sampler, [s["replay"]["sampler"] for s in states]),
+            "cursor": int(states[0]["replay"]["cursor"])})
+
+    def load_optimizer_states(self, states: list[dict]) -> None:
+        """The inverse of :meth:`optimizer_state_of` over the K agents."""
+        first = states[0]["state"].get(0)
+        if not first:  # no step taken yet: nothing to restore
+            return
+        keys = list(self.net.state_dict_of(0))
+        flat_state = {}
+        for name, value in first.items():
+            if isinstance(value, torch.Tensor) and value.dim() > 0:  # laid out like the parameters: per agent
+                flat_state[name] = self.net.flat_from([{key: s["state"][i][name] for i, key in enumerate(keys)}
+                                                       for s in states])
+            else:  # e.g. the step count, the same for every agent
+                flat_state[name] = value
+        self.optim.load_state_dict({"state": {0: flat_state}, "param_groups": self.optim.state_dict()["param_groups"]})
+
+
+def sampler_state_of(sampler: Any, k: int) -> dict:
+    """Agent k's rows of a batched sampler's state (nothing for uniform sampling)."""
+    return {name: value[k].clone() for name, value in sampler.state_dict().items()}
+
+
+def stack_sampler_states(sampler: Any, states: list[dict]) -> dict:
+    return {name: torch.stack([s[name] for s in states]) for name in sampler.state_dict()}
+
 
 @dataclass
 class AgentLog:
-    """One agent's outputs: CSV logs, recorder, episode counters, evaluations."""
+    """One agent's outputs (the per-job output layer, :class:`hopper_rl.train.sinks.Sinks`: CSV logs
+    and recording) and its episode counters and evaluations."""
 
     job: Job
-    episodes_log: CsvLog
-    evals_log: CsvLog
-    recorder: Any
+    sinks: Sinks
     episodes: int = 0
     first_success: dict | None = None
     convergence: Convergence = field(default_factory=Convergence)
     greedy: Any = None
     values: torch.Tensor | None = None
+    resumes: int = 0
 
     def close(self) -> None:
-        for part in (self.episodes_log, self.evals_log):
-            part.close()
-        self.recorder.close()
+        self.sinks.close()
 
 
 def _open_logs(jobs: list[Job]) -> list[AgentLog]:
     logs: list[AgentLog] = []
     try:
         for j in jobs:
-            for stale in [j.run_dir / SUMMARY, j.run_dir / CHECKPOINT, *j.run_dir.glob("*.resume*.rrd")]:
-                stale.unlink(missing_ok=True)  # a fresh start: earlier results must not sit beside it
-            recorder = make_recorder(OmegaConf.to_container(j.cfg.record, resolve=True), j.run_dir, j.run_name)
-            log = AgentLog(j, CsvLog(j.run_dir / "episodes.csv", EPISODE_FIELDS),
-                           CsvLog(j.run_dir / "evals.csv", EVAL_FIELDS), recorder)
-            logs.append(log)
-            recorder.start(j.inputs.terrain, j.inputs.plan.min_energy.path)
+            state = None if j.resume is None else j.resume["resume"]
+            if state is None:
+                for stale in [j.run_dir / SUMMARY, j.run_dir / CHECKPOINT, *j.run_dir.glob("*.resume*.rrd")]:
+                    stale.unlink(missing_ok=True)  # a fresh start: earlier results must not sit beside it
+                rows, resumes = None, 0
+            else:
+                rows = {EPISODES_CSV: int(state["csv_rows"]["episodes"]), EVALS_CSV: int(state["csv_rows"]["evals"])}
+                check_csv_rows(j.run_dir, rows)
+                resumes = int(state["resumes"]) + 1
+            sinks = Sinks(j.cfg, j.run_dir, j.run_name, j.inputs.terrain, j.inputs.plan.min_energy.path, resumes, rows)
+            logs.append(AgentLog(j, sinks, resumes=resumes))
     except BaseException:
         for log in logs:
             log.close()
@@ -422,8 +504,10 @@ def _open_logs(jobs: list[Job]) -> list[AgentLog]:
 def train_group(jobs: list[Job]) -> list[dict]:
     """Train the jobs' agents together; write every job's outputs; return their summaries (in order).
 
-    Raises :class:`HopperError` on a setting the engine does not run, :class:`GroupInterrupted`
-    after SIGINT/SIGTERM."""
+    Jobs with :attr:`Job.resume` set (:func:`job_status`) continue from their checkpoints, which
+    must come from one group at one frame. Raises :class:`HopperError` on a setting the engine does
+    not run, :class:`GroupInterrupted` after SIGINT/SIGTERM (every job then has a resumable
+    checkpoint)."""
     if not jobs:
         return []
     for j in jobs:
@@ -431,24 +515,46 @@ def train_group(jobs: list[Job]) -> list[dict]:
     keys = {group_key(j.cfg) for j in jobs}
     if len(keys) != 1:
         raise HopperError("a vectorised group's jobs must differ only in seed and terrain")
+    if len({resume_key(j) for j in jobs}) != 1:
+        raise HopperError("the jobs of a group must all start fresh or all continue one group's checkpoints")
     for j in jobs:
         j.run_dir.mkdir(parents=True, exist_ok=True)
     rovers = Rovers(jobs)
     learners = Learners(jobs, rovers)
+    states = None if jobs[0].resume is None else [j.resume["resume"] for j in jobs]
+    if states is not None:
+        try:
+            learners.load_states([s["learner"] for s in states])
+        except RESTORE_ERRORS as exc:
+            raise damaged(jobs[0].run_dir, exc) from None
     logs = _open_logs(jobs)
     try:
         with StopOnSignal() as stop:
             run = _GroupRun(jobs, rovers, learners, logs, stop)
+            if states is not None:
+                run.load_states(states)
             run.loop()
-        if stop.requested and run.frames < run.total:
-            raise GroupInterrupted(str(stop.signal_name), run.frames, run.total)
-        summaries = run.finish()
+            stop.saving = True  # from here on a signal no longer stops anything: finishing is quicker
+            if stop.requested and run.frames < run.total:
+                run.checkpoint("interrupted")
+                raise GroupInterrupted(str(stop.signal_name), run.frames, run.total)
+            summaries = run.finish()
+            for k, s in enumerate(summaries):
+                run.checkpoint("finished", k, s)
+                write_json(jobs[k].run_dir / SUMMARY, s)
     finally:
         for log in logs:
             log.close()
-    for k, (j, log, s) in enumerate(zip(jobs, logs, summaries, strict=True)):
-        _save(j, log, learners, k, s, rovers.obs.shape[1])
     return summaries
+
+
+RESTORE_ERRORS = (KeyError, RuntimeError, TypeError, ValueError, IndexError, AttributeError)
+
+
+def damaged(run_dir: Path, exc: Exception) -> HopperError:
+    first = str(exc).split("\n")[0]
+    return HopperError(f"cannot resume {run_dir / CHECKPOINT}: damaged or incompatible checkpoint "
+                       f"({type(exc).__name__}: {first})")
 
 
 class _GroupRun:
@@ -461,6 +567,7 @@ class _GroupRun:
         self.cfg, self.k = cfg, len(jobs)
         self.total = int(cfg.collector.total_frames)
         self.eval_every = int(cfg.eval.every_frames)
+        self.ckpt_every = int(cfg.checkpoint.every_frames)
         self.frames = 0
         # the β schedule's settings read once: an OmegaConf attribute read per frame costs more than the
         # schedule itself
@@ -486,6 +593,70 @@ class _GroupRun:
         self.t0 = time.perf_counter()
         self.wall = 0.0
 
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    # -- checkpoints --------------------------------------------------------------------------------
+    def agent_state(self, k: int) -> dict:
+        """What agent k's resume needs beyond its networks: its slice of every piece of run state,
+        as tensors and plain containers (a checkpoint is data: ``torch.load(weights_only=True)``)."""
+        rv, log = self.rovers, self.logs[k]
+        mid_block = self.frames % BLOCK_FRAMES != 0 and self.block is not None
+        return {
+            "engine": ENGINE, "frames": self.frames, "resumes": log.resumes, "elapsed": self.elapsed(),
+            "group": {"size": self.k, "index": k, "members": [str(j.run_dir) for j in self.jobs]},
+            "learner": self.learners.state_of(k),
+            "rover": {"cell": int(rv.state[k] - rv.offset[k]), "steps": int(rv.steps[k])},
+            "episode": {"return": float(self.ret[k]), "qtarget": float(self.qtarget[k]),
+                        "loss_mark": float(self.loss_mark[k]), "count_mark": int(self.count_mark[k]),
+                        "history": self.history[:, k].clone()},
+            # the agent's random stream: its generator, and the block of draws in use (if any)
+            "rng": self.generators[k].get_state(), "block": self.block[:, k].clone() if mid_block else None,
+            "log": {"episodes": log.episodes, "first_success": log.first_success, "evals": log.convergence.evals,
+                    "values": log.values},
+            "csv_rows": {"episodes": log.episodes, "evals": len(log.convergence.evals)},
+        }
+
+    def load_states(self, states: list[dict]) -> None:
+        """Put the run back where the agents' checkpoints (:meth:`agent_state`) left it; the learners
+        were restored before (:meth:`Learners.load_states`)."""
+        rv = self.rovers
+        try:
+            self.frames = int(states[0]["frames"])
+            rv.state = torch.tensor([s["rover"]["cell"] for s in states]) + rv.offset
+            rv.steps = torch.tensor([s["rover"]["steps"] for s in states])
+            self.ret = torch.tensor([s["episode"]["return"] for s in states], dtype=torch.float32)
+            self.qtarget = torch.tensor([s["episode"]["qtarget"] for s in states], dtype=torch.float32)
+            self.loss_mark = torch.tensor([s["episode"]["loss_mark"] for s in states], dtype=torch.float64)
+            self.count_mark = torch.tensor([s["episode"]["count_mark"] for s in states], dtype=torch.int64)
+            self.history = torch.stack([s["episode"]["history"] for s in states], 1)
+            for g, s in zip(self.generators, states, strict=True):
+                g.set_state(s["rng"])
+            if self.frames % BLOCK_FRAMES:
+                self.block = torch.stack([s["block"] for s in states], 1)
+                self.block_actions = (self.block[..., 1] * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+            for log, s in zip(self.logs, states, strict=True):
+                log.episodes, log.first_success = int(s["log"]["episodes"]), s["log"]["first_success"]
+                log.convergence.evals = list(s["log"]["evals"])
+                log.values = s["log"]["values"]
+            self.t0 = time.perf_counter() - float(states[0]["elapsed"])  # seconds columns continue
+        except RESTORE_ERRORS as exc:
+            raise damaged(self.jobs[0].run_dir, exc) from None
+
+    def checkpoint(self, status: str, k: int | None = None, summary: dict | None = None) -> None:
+        """Every agent's (or agent k's) ``checkpoint.pt``, atomically: ``periodic`` and
+        ``interrupted`` ones hold what a resume restores; a ``finished`` one the summary."""
+        for i in range(self.k) if k is None else [k]:
+            job, learner = self.jobs[i], self.learners
+            atomic_save({
+                "format": FORMAT, "config": OmegaConf.to_container(job.cfg, resolve=True),
+                "qnet": learner.net.state_dict_of(i), "target": learner.net.state_dict_of(i, learner.loss.target.flat),
+                "optimizer": learner.optimizer_state_of(i), "epsilon": float(learner.eps[i]),
+                "frames": self.frames, "episodes": self.logs[i].episodes, "obs_dim": int(self.rovers.obs.shape[1]),
+                "terrain": terrain_state(job.inputs.terrain), "status": status, "signal": self.stop.signal_name,
+                "summary": summary, "resume": None if status == "finished" else self.agent_state(i),
+            }, job.run_dir / CHECKPOINT)
+
     def draws(self) -> tuple[torch.Tensor, torch.Tensor]:
         """This frame's uniform draws ``[K, columns]``, each row from its own agent's generator, and
         the random actions ``[K]`` its second column gives (converted a block at a time)."""
@@ -497,8 +668,8 @@ class _GroupRun:
 
     def loop(self) -> None:
         rv, ln = self.rovers, self.learners
-        bar = tqdm(total=self.total * self.k, unit="frame", disable=not self.cfg.progress, dynamic_ncols=True,
-                   mininterval=0.5 if sys.stderr.isatty() else 10.0)
+        bar = tqdm(total=self.total * self.k, initial=self.frames * self.k, unit="frame", disable=not self.cfg.progress,
+                   dynamic_ncols=True, mininterval=0.5 if sys.stderr.isatty() else 10.0)
         obs = rv.obs.index_select(0, rv.state)
         while self.frames < self.total and not self.stop.requested:
             u, random_action = self.draws()
@@ -532,6 +703,8 @@ class _GroupRun:
                 self.evaluate()
             if self.frames % 1000 == 0:
                 bar.update(1000 * self.k)
+            if self.ckpt_every and self.frames % self.ckpt_every == 0 and self.frames < self.total:
+                self.checkpoint("periodic")
         self.wall = time.perf_counter() - self.t0
         bar.close()
 
@@ -556,11 +729,10 @@ class _GroupRun:
                    "epsilon": float(ln.eps[k]), "loss": float(loss), "qtarget": float(self.qtarget[k])}
             if row["success"] and log.first_success is None:
                 log.first_success = {"frames": self.frames, "episode": log.episodes, "seconds": seconds}
-            log.episodes_log.write([row])
-            log.recorder.log_episodes([row])
             if self.recording:
                 cells = self.history[: row["steps"] + 1, k].tolist()
-                log.recorder.log_trajectory(log.episodes, self.frames, [log.job.inputs.terrain.cell(c) for c in cells])
+                row["_trajectory"] = [log.job.inputs.terrain.cell(c) for c in cells]
+            log.sinks.episodes([row])
         self.ret[done] = 0.0
         self.qtarget[done] = 0.0
         self.loss_mark[done] = ln.loss_sum[done]
@@ -586,8 +758,7 @@ class _GroupRun:
                    "discounted_return": greedy.discounted_return, "energy_gap": gap,
                    "value_change": change, "path": json.dumps([list(c) for c in greedy.path])}
             log.convergence.add({**row, "path": greedy.path, "reached": greedy.reached})
-            log.evals_log.write([row])
-            log.recorder.log_greedy(log.episodes, self.frames, greedy.path, greedy.reached, greedy.energy)
+            log.sinks.evaluation(row, greedy.path, greedy.reached)
 
     def finish(self) -> list[dict]:
         if not self.logs[0].convergence.evals or self.logs[0].convergence.evals[-1]["frames"] != self.frames:
@@ -604,22 +775,8 @@ class _GroupRun:
                 "stopped_early": False, "first_success": log.first_success,
                 "converged_episode": log.convergence.converged_episode(),
                 **oracle_scores(greedy, plan),
-                "resumes": 0, "stop_rule": "stable", "fixed_point": None,  # the loop's keys
+                "resumes": log.resumes, "stop_rule": "stable", "fixed_point": None,  # the loop's keys
                 # the group: wall_seconds and frames_per_second above are the group's, per agent
                 "vectorized": {"agents": self.k, "aggregate_frames_per_second": round(self.k * self.frames / wall, 1)},
             })
         return out
-
-
-def _save(job: Job, log: AgentLog, learners: Learners, k: int, summary: dict, obs_dim: int) -> None:
-    """The job's final checkpoint (loads into ``hopper_rl.evaluate`` like any other) and summary."""
-    atomic_save({
-        "format": FORMAT, "config": OmegaConf.to_container(job.cfg, resolve=True),
-        "qnet": learners.net.state_dict_of(k), "target": learners.net.state_dict_of(k, learners.loss.target.flat),
-        "optimizer": learners.optimizer_state_of(k), "epsilon": float(learners.eps[k]),
-        "frames": summary["frames"], "episodes": log.episodes, "obs_dim": obs_dim,
-        "terrain": terrain_state(job.inputs.terrain), "status": "finished", "signal": None,
-        "summary": summary, "resume": None,
-    }, job.run_dir / CHECKPOINT)
-    write_json(job.run_dir / SUMMARY, summary)
-

@@ -39,7 +39,6 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.checkpoint import StopOnSignal as TorchRLStopOnSignal
 from torchrl.collectors import Collector
 from tqdm import tqdm
 
@@ -60,6 +59,7 @@ from hopper_rl.train.checkpoint import (
 )
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout, oracle_scores
 from hopper_rl.train.inputs import Inputs, prepare, validate
+from hopper_rl.train.interrupt import StopOnSignal
 from hopper_rl.train.sinks import EPISODES_CSV, EVALS_CSV, Sinks, check_csv_rows
 from hopper_rl.train.state import RunState
 from hopper_rl.train.stopping import observe, optimistic_q
@@ -70,7 +70,6 @@ __all__ = ["TrainingInterrupted", "learning_reward_postproc", "train", "validate
 
 CHECKPOINT = "checkpoint.pt"
 SUMMARY = "summary.json"
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
 POSTFIX_EVERY = 0.5  # seconds between progress-bar postfix updates (string formatting per frame cost 4 %)
 
 
@@ -85,33 +84,6 @@ class TrainingInterrupted(BaseException):
         self.exit_code = 128 + signum  # the shell's convention: 130 for SIGINT, 143 for SIGTERM
         super().__init__(f"interrupted by {signal.Signals(signum).name} at frame {frames} of {total_frames}; "
                          f"resumable checkpoint: {checkpoint}")
-
-
-class StopOnSignal(TorchRLStopOnSignal):
-    """TorchRL's ``StopOnSignal`` (first SIGINT/SIGTERM: a stop request), with two additions the
-    README promises: while :attr:`saving` (the final checkpoint is being written, well under a
-    second) a second signal waits for it instead of leaving a half-finished run; and a second
-    SIGTERM exits with 143 (``SystemExit``), as the shell expects, where TorchRL raises
-    ``KeyboardInterrupt`` for both signals."""
-
-    def __init__(self) -> None:
-        super().__init__(SIGNALS)
-        self.saving = False
-
-    @property
-    def signum(self) -> int | None:
-        return None if self.signal_name is None else int(signal.Signals[self.signal_name])
-
-    def __call__(self, signal_number: int, frame: Any) -> None:
-        # No printing here: a write to stderr while the main thread is inside one (tqdm) raises
-        # "reentrant call"; the entry point reports the interruption afterwards.
-        if self.signal_name is None or self.saving:
-            self.signal_name = self.signal_name or signal.Signals(signal_number).name
-            return
-        self.__exit__(None, None, None)
-        if signal_number == signal.SIGINT:
-            raise KeyboardInterrupt
-        sys.exit(128 + signal_number)
 
 
 def value_change(old: torch.Tensor | None, new: torch.Tensor, start: int) -> float:

@@ -14,8 +14,9 @@ groups of at most ``max_agents`` and each group is trained by one
 Jobs that differ in anything else (agent, replay, frames, ...) are simply other groups.
 
 ``resume=true``: jobs whose run directory holds a finished checkpoint are not trained again (their
-summary is returned); the others are trained from frame 0. An interrupted group (SIGINT/SIGTERM)
-leaves no checkpoints, so resuming it trains its jobs again from the start, to the same results.
+summary is returned); interrupted or periodically saved ones continue from their checkpoints, in
+the group they were trained in; the others start from frame 0. SIGINT/SIGTERM stops every group
+at the end of a frame with a resumable checkpoint per job.
 """
 
 import json
@@ -113,12 +114,12 @@ class VectorizedLauncher(Launcher):
 
     def _train(self, prepared: list[_Prepared]) -> None:
         from hopper_rl.errors import HopperError
-        from hopper_rl.train.engine import finished_summary, group_key
+        from hopper_rl.train.engine import group_key, job_status, resume_key
 
         todo: dict[str, list[_Prepared]] = {}
         for p in prepared:
             try:
-                summary = finished_summary(p.job)
+                summary = job_status(p.job)
             except HopperError as exc:
                 _fail(p.job.run_dir, p.num, list(p.ret.overrides or []), p.job.run_name, exc)
                 p.ret.return_value = None
@@ -127,12 +128,18 @@ class VectorizedLauncher(Launcher):
                 print(f"resume: job {p.num} ({p.job.run_name}) has finished; not trained again", file=sys.stderr)
                 p.ret.return_value = summary
             else:
-                todo.setdefault(group_key(p.job.cfg), []).append(p)
-        # with several processes, one big group is cut into one part per process (an agent's
-        # results do not depend on its group, so this changes nothing but the time)
+                # jobs that continue from checkpoints continue in the group they were trained in
+                todo.setdefault(group_key(p.job.cfg) + resume_key(p.job), []).append(p)
+        # with several processes, one big group is cut into one part per process (an agent's results
+        # then equal those of the whole group in distribution, not bit for bit: README, "Reproducibility")
         total = sum(len(g) for g in todo.values())
         size = min(self.max_agents, max(1, -(-total // self.processes)))
-        groups = [g[i: i + size] for g in todo.values() for i in range(0, len(g), size)]
+        groups: list[list[_Prepared]] = []
+        for g in todo.values():
+            if resume_key(g[0].job):  # a group continued from its checkpoints stays whole
+                groups.append(g)
+            else:
+                groups.extend(g[i: i + size] for i in range(0, len(g), size))
         for n, group in enumerate(groups, 1):
             print(f"vectorized: group {n}/{len(groups)}: {len(group)} agents (jobs "
                   f"{', '.join(str(p.num) for p in group)})", file=sys.stderr)
@@ -203,7 +210,7 @@ class VectorizedLauncher(Launcher):
         elif kind == "interrupted":
             where = f"hydra.sweep.dir={self.config.hydra.sweep.dir}" if self.config else "the same sweep dir"
             print(f"interrupted: {outcome[2]}; to continue, run the same command with {where} resume=true "
-                  f"(finished jobs are kept, the interrupted group starts again)", file=sys.stderr)
+                  f"(finished jobs are kept, interrupted ones continue from their checkpoints)", file=sys.stderr)
             sys.exit(outcome[1])
         else:
             for p, summary in zip(group, outcome[1], strict=True):
