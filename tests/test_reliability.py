@@ -267,7 +267,7 @@ def _damaged(base: dict, **changes: object) -> dict:
 
 def _bad_checkpoints(d: Path, onehot: Path, table: Path) -> dict[str, tuple[Path, list[str], str]]:
     """name -> (checkpoint file, evaluate's terrain overrides, expected message)."""
-    base = torch.load(onehot, weights_only=False)
+    base = torch.load(onehot, weights_only=True)
     raw = onehot.read_bytes()
     (d / "random.pt").write_bytes(np.random.default_rng(1).bytes(4096))
     (d / "empty.pt").write_bytes(b"")
@@ -499,7 +499,7 @@ def test_resume_refuses_what_does_not_match(interrupted_run, case):
         (d / "map.csv").write_text((d / "map.csv").read_text().replace("3,3,3,3,0,3", "3,3,3,3,0,0"))
         message = "the terrain differs from the checkpoint's"
     elif case == "resume state damaged":  # e.g. written by another version of the code
-        ckpt = torch.load(run / "checkpoint.pt", weights_only=False)
+        ckpt = torch.load(run / "checkpoint.pt", weights_only=True)
         del ckpt["resume"]["replay"]
         torch.save(ckpt, run / "checkpoint.pt")
         message = "damaged or incompatible checkpoint (KeyError: 'replay')"

@@ -31,13 +31,13 @@ def _cfg(*overrides: str):
 def _single(tmp_path, *overrides: str) -> tuple[dict, float]:
     cfg = _cfg(*overrides)
     summary = train(cfg, tmp_path / "single")
-    return summary, torch.load(tmp_path / "single" / "checkpoint.pt", weights_only=False)["epsilon"]
+    return summary, torch.load(tmp_path / "single" / "checkpoint.pt", weights_only=True)["epsilon"]
 
 
 def _vectorized(tmp_path, *overrides: str) -> tuple[dict, float]:
     cfg = _cfg(*overrides)
     summary = train_group([Job(cfg, tmp_path / "vec", "vec", prepare(cfg))])[0]
-    return summary, torch.load(tmp_path / "vec" / "checkpoint.pt", weights_only=False)["epsilon"]
+    return summary, torch.load(tmp_path / "vec" / "checkpoint.pt", weights_only=True)["epsilon"]
 
 
 # -- learning cadence ---------------------------------------------------------------------------------

@@ -86,7 +86,7 @@ def _job(run_dir: Path, *overrides: str) -> Job:
 def _rescored(run_dir: Path) -> dict:
     """The checkpoint's network rolled out again and scored against the oracle, independently of
     the summary code."""
-    ckpt = torch.load(run_dir / "checkpoint.pt", weights_only=False)
+    ckpt = torch.load(run_dir / "checkpoint.pt", weights_only=True)
     cfg = compose_cfg(*TINY)
     job = prepare(cfg)
     env = make_env(cfg.env, job.terrain)
@@ -139,8 +139,8 @@ def test_vectorised_warm_start_loads_each_agents_network_and_target(source, tmp_
             for i, src in enumerate(source)]
     train_group(jobs)
     for job, src in zip(jobs, source, strict=True):
-        before = torch.load(src / "checkpoint.pt", weights_only=False)
-        after = torch.load(job.run_dir / "checkpoint.pt", weights_only=False)
+        before = torch.load(src / "checkpoint.pt", weights_only=True)
+        after = torch.load(job.run_dir / "checkpoint.pt", weights_only=True)
         assert not _same(before["qnet"], before["target"])  # so the target test below can fail
         assert _same(after["qnet"], before["qnet"]) and _same(after["target"], before["target"])
         greedy = json.loads((src / "summary.json").read_text())["greedy"]
@@ -150,8 +150,8 @@ def test_vectorised_warm_start_loads_each_agents_network_and_target(source, tmp_
 def test_single_seed_warm_start_from_a_vectorised_checkpoint(source, tmp_path):
     src = source[1]
     train(compose_cfg(*TINY, *FRAMES, *NO_LEARNING, "seed=9", f"+agent.init={src / 'checkpoint.pt'}"), tmp_path)
-    before = torch.load(src / "checkpoint.pt", weights_only=False)
-    after = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    before = torch.load(src / "checkpoint.pt", weights_only=True)
+    after = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
     assert _same(after["qnet"], before["qnet"])
     assert _same(target_state_of(after["target"], after["qnet"]), before["target"])
     greedy = json.loads((src / "summary.json").read_text())["greedy"]

@@ -44,6 +44,7 @@ from torch import nn
 
 from hopper_rl.env.rules import ACTION_DELTAS, NUM_ACTIONS, Rewards
 from hopper_rl.errors import HopperError
+from hopper_rl.safe_load import load_data_only
 
 FORMAT = "hopper_rl.planner/1"
 KINDS = ("walk", "roll", "hop", "hazard", "blocked")
@@ -300,11 +301,7 @@ def load_planner(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
     path = Path(path)
     if not path.is_file():
         raise HopperError(f"checkpoint not found: {path}")
-    try:
-        # weights_only: a planner file is tensors, numbers and strings; nothing else is executed
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 (torch raises many types for a corrupt file)
-        raise HopperError(f"{path}: not a readable checkpoint ({type(exc).__name__})") from None
+    ckpt = load_data_only(path)  # a planner file is tensors, numbers and strings; nothing else is executed
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise HopperError(f"{path}: not a hopper_rl planner checkpoint (expected format {FORMAT})")
     arch = ckpt.get("architecture")

@@ -32,6 +32,7 @@ from hopper_rl.env import make_rewards
 from hopper_rl.env.observations import map_observation
 from hopper_rl.env.rules import Rewards
 from hopper_rl.errors import HopperError
+from hopper_rl.safe_load import load_data_only
 from hopper_rl.terrain import Terrain
 
 PRETRAINED = Path(__file__).resolve().parents[2] / "checkpoints" / "pretrained.pt"
@@ -89,9 +90,9 @@ def warm_start(qnet: torch.nn.Module, init: str | Path, terrain: Terrain, agent:
     if not path.is_file():
         raise HopperError(f"agent.init: checkpoint not found: {path}")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # noqa: BLE001 (torch raises many types for a corrupt file)
-        raise HopperError(f"agent.init: {path}: not a readable checkpoint ({type(exc).__name__})") from None
+        ckpt = load_data_only(path)
+    except HopperError as exc:
+        raise HopperError(f"agent.init: {exc}") from None
     if not isinstance(ckpt, dict) or not isinstance(ckpt.get("qnet"), dict):
         raise HopperError(f"agent.init: {path}: neither a planner nor a run checkpoint")
     try:

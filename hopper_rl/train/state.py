@@ -56,15 +56,20 @@ class RunState:
                 p.first_success = {"frames": row["frames"], "episode": row["episode"], "seconds": row["seconds"]}
 
     def state_dict(self) -> dict[str, Any]:
+        """Tensors and plain containers only: the dataclasses go in as dicts (a checkpoint is read
+        with ``torch.load(weights_only=True)``, which rebuilds no other class)."""
         return {"progress": asdict(self.progress), "tracker": self.tracker.state_dict(),
-                "evals": list(self.convergence.evals), "values": self.values, "greedy": self.greedy,
-                "model": None if self.model is None else self.model.state_dict(), "fixed_point": self.fixed_point}
+                "evals": list(self.convergence.evals), "values": self.values,
+                "greedy": None if self.greedy is None else asdict(self.greedy),
+                "model": None if self.model is None else self.model.state_dict(),
+                "fixed_point": None if self.fixed_point is None else asdict(self.fixed_point)}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.tracker.load_state_dict(state["tracker"])
         self.convergence.evals = list(state["evals"])
-        self.values, self.greedy = state["values"], state["greedy"]
+        self.values = state["values"]
+        self.greedy = None if state["greedy"] is None else GreedyResult(**state["greedy"])
         if self.model is not None:
             self.model.load_state_dict(state["model"])
-        self.fixed_point = state["fixed_point"]
+        self.fixed_point = None if state["fixed_point"] is None else FixedPointCheck(**state["fixed_point"])
         self.progress = Progress(**state["progress"])
