@@ -30,9 +30,9 @@ from hopper_rl.agents.warm_start import warm_start
 from hopper_rl.errors import HopperError
 from hopper_rl.evaluate import evaluate
 from hopper_rl.train.checkpoint import load_checkpoint
+from hopper_rl.train.engine import Job, job_status, train_group
 from hopper_rl.train.inputs import prepare
 from hopper_rl.train.loop import train
-from hopper_rl.train.vectorized import Job, finished_summary, train_group
 
 REFUSED = "not a loadable checkpoint: not data-only"
 FAST = ["agent=fast", *TINY, "collector.total_frames=3000", "eval.every_frames=400"]
@@ -201,7 +201,7 @@ def test_vectorized_launcher_resume_refuses_it(source, tmp_path):
     before = files(sweep)
     cfg = compose_cfg(*VECTORIZED, "resume=true")
     with pytest.raises(HopperError, match=REFUSED):  # what the launcher calls for each job
-        finished_summary(Job(cfg, job_dir, "0", prepare(cfg)))
+        job_status(Job(cfg, job_dir, "0", prepare(cfg)))
     r = run_module("hopper_rl.run", "-m", *VECTORIZED, "seed=0", "hydra/launcher=vectorized", "resume=true",
                    "progress=false", "record.mode=off", f"hydra.sweep.dir={sweep}")
     assert_refused_cli(r, marker, sweep=True)
@@ -245,7 +245,7 @@ def test_finished_checkpoints_are_data_and_evaluate_warm_start_and_resume(source
         assert_plain(ckpt)
         assert ckpt["status"] == "finished"
         assert evaluate(compose_cfg(f"checkpoint={path}", config_name="evaluate"), False)["greedy"]["path"][0] == [0, 5]
-    assert finished_summary(Job(cfg, vec_dir, "vec", prepare(cfg))) == summary
+    assert job_status(Job(cfg, vec_dir, "vec", prepare(cfg))) == summary
     ckpt = torch.load(vec_dir / "checkpoint.pt", weights_only=True)
     qnet = make_qnet(cfg.agent, ckpt["obs_dim"])
     warm_start(qnet, vec_dir / "checkpoint.pt", prepare(cfg).terrain, cfg.agent, cfg.env)
