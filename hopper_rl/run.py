@@ -94,13 +94,23 @@ def main(cfg: DictConfig) -> dict | None:
         inputs = prepare(cfg)
         import torch
 
+        from hopper_rl.train.engine import GroupInterrupted, train_one, unsupported
         from hopper_rl.train.loop import TrainingInterrupted, train
         from hopper_rl.train.report import format_summary
 
         torch.set_num_threads(int(cfg.threads))
         try:
-            summary = train(cfg, run_dir, run_name, inputs)
-        except TrainingInterrupted as exc:
+            # The engine (hopper_rl.train.engine, a group of one here) runs every config it
+            # supports; the few it does not run yet go to the single-seed TorchRL loop, and the
+            # user is told so (the two are not bit-identical: different random streams).
+            missing = unsupported(cfg, agents=1)
+            if missing:
+                print(f"engine: {', '.join(missing)} not in the engine yet; training with the single-seed "
+                      f"loop (hopper_rl.train.loop)", file=sys.stderr)
+                summary = train(cfg, run_dir, run_name, inputs)
+            else:
+                summary = train_one(cfg, run_dir, run_name, inputs)
+        except (TrainingInterrupted, GroupInterrupted) as exc:
             where = f"hydra.sweep.dir={hc.sweep.dir}" if multirun else f"hydra.run.dir={run_dir}"
             print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true",
                   file=sys.stderr)

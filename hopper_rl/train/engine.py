@@ -59,6 +59,7 @@ import copy
 import json
 import math
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -87,7 +88,8 @@ from hopper_rl.train.interrupt import StopOnSignal
 from hopper_rl.train.metrics import Convergence
 from hopper_rl.train.sinks import EPISODES_CSV, EVALS_CSV, Sinks, check_csv_rows
 
-__all__ = ["GroupInterrupted", "Job", "group_key", "job_status", "resume_key", "train_group"]
+__all__ = ["GroupInterrupted", "Job", "group_key", "job_status", "resume_key", "train_group", "train_one",
+           "unsupported"]
 
 CHECKPOINT = "checkpoint.pt"
 ENGINE = "hopper_rl.engine/1"  # the resume state's format: checkpoints this engine can continue
@@ -115,8 +117,10 @@ class GroupInterrupted(BaseException):
     A ``BaseException`` like ``KeyboardInterrupt``: Hydra's job runner must not swallow it."""
 
     def __init__(self, signal_name: str, frames: int, total: int) -> None:
-        self.exit_code = 130 if signal_name == "SIGINT" else 143
-        super().__init__(f"interrupted by {signal_name} at frame {frames} of {total} (per agent)")
+        self.signum = int(getattr(signal, signal_name))
+        self.exit_code = 128 + self.signum  # the shell's convention: 130 for SIGINT, 143 for SIGTERM
+        self.frames, self.total_frames = frames, total
+        super().__init__(f"interrupted by {signal_name} at frame {frames} of {total}; resumable checkpoint written")
 
 
 def group_key(cfg: DictConfig) -> str:
@@ -128,8 +132,9 @@ def group_key(cfg: DictConfig) -> str:
     return json.dumps({k: v for k, v in tree.items() if k not in drop}, sort_keys=True, default=str)
 
 
-def check_supported(cfg: DictConfig) -> None:
-    """What the vectorised engine runs; everything else is a one-line error naming the setting."""
+def unsupported(cfg: DictConfig, agents: int = 1) -> list[str]:
+    """The settings of ``cfg`` this engine does not run yet (empty: it runs it), for a group of
+    ``agents``."""
     a = cfg.agent
     unsupported = [
         (bool(a.get("table", False)), "agent.table (Q tables)"),
@@ -141,12 +146,27 @@ def check_supported(cfg: DictConfig) -> None:
         (int(cfg.env.num_envs) != 1, f"env.num_envs={cfg.env.num_envs} (one rover per agent)"),
         (int(cfg.collector.steps_per_batch) != 1, "collector.steps_per_batch != 1"),
         # K live viewers (spawn) or K servers on one port (serve) are not what a sweep wants
-        (str(cfg.record.mode).lower() not in ("off", "save"), f"record.mode={cfg.record.mode} (off or save)"),
+        (agents > 1 and str(cfg.record.mode).lower() not in ("off", "save"),
+         f"record.mode={cfg.record.mode} (off or save in a group)"),
     ]
-    bad = [name for flag, name in unsupported if flag] + hand_set_torchrl_nodes(cfg)
+    return [name for flag, name in unsupported if flag] + hand_set_torchrl_nodes(cfg)
+
+
+def check_supported(cfg: DictConfig, agents: int = 2) -> None:
+    """A one-line error naming every setting of ``cfg`` this engine does not run yet."""
+    bad = unsupported(cfg, agents)
     if bad:
         raise HopperError(f"hydra/launcher=vectorized does not support {', '.join(bad)}; "
                           f"run these jobs with another launcher")
+
+
+def train_one(cfg: DictConfig, run_dir: Path, run_name: str, inputs: Inputs) -> dict:
+    """One run (``python -m hopper_rl.run``, or a sweep job of another launcher): a group of one.
+    Continues the run in ``run_dir`` with ``resume=true`` (:func:`job_status`)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    job = Job(cfg, run_dir, run_name, inputs)
+    summary = job_status(job)
+    return summary if summary is not None else train_group([job])[0]
 
 
 def hand_set_torchrl_nodes(cfg: DictConfig) -> list[str]:
@@ -511,7 +531,7 @@ def train_group(jobs: list[Job]) -> list[dict]:
     if not jobs:
         return []
     for j in jobs:
-        check_supported(j.cfg)
+        check_supported(j.cfg, len(jobs))
     keys = {group_key(j.cfg) for j in jobs}
     if len(keys) != 1:
         raise HopperError("a vectorised group's jobs must differ only in seed and terrain")
