@@ -103,13 +103,20 @@ def main(cfg: DictConfig) -> dict | None:
             # The engine (hopper_rl.train.engine, a group of one here) runs every config it
             # supports; the few it does not run yet go to the single-seed TorchRL loop, and the
             # user is told so (the two are not bit-identical: different random streams).
+            # (said once training has ended, so that bad input stays one error line)
             missing = unsupported(cfg, agents=1)
-            if missing:
-                print(f"engine: {', '.join(missing)} not in the engine yet; training with the single-seed "
-                      f"loop (hopper_rl.train.loop)", file=sys.stderr)
-                summary = train(cfg, run_dir, run_name, inputs)
-            else:
-                summary = train_one(cfg, run_dir, run_name, inputs)
+            notice = (f"engine: {', '.join(missing)} not in the engine yet: trained with the single-seed "
+                      f"loop (hopper_rl.train.loop)") if missing else None
+            try:
+                summary = (train if missing else train_one)(cfg, run_dir, run_name, inputs)
+            except HopperError:
+                raise
+            except BaseException:  # interrupted: the notice still belongs to the run
+                if notice:
+                    print(notice, file=sys.stderr)
+                raise
+            if notice:
+                print(notice, file=sys.stderr)
         except (TrainingInterrupted, GroupInterrupted) as exc:
             where = f"hydra.sweep.dir={hc.sweep.dir}" if multirun else f"hydra.run.dir={run_dir}"
             print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true",

@@ -221,7 +221,7 @@ def job_status(job: Job) -> dict | None:
     if not resume:
         if status != "finished":
             raise HopperError(f"{path} holds an unfinished run ({status} at frame {ckpt.get('frames')}): add "
-                              f"resume=true to continue it, or choose another run directory")
+                              f"resume=true to continue it, or choose another hydra.run.dir")
         return None
     changes = config_changes(ckpt["config"], OmegaConf.to_container(job.cfg, resolve=True))
     if changes:
