@@ -22,6 +22,7 @@ def _summary_without_timings(path):
     s = json.loads((path / "summary.json").read_text())
     for k in TIMING_KEYS:
         s.pop(k)
+    s.pop("vectorized", None)  # the engine's group timing (aggregate frames/s)
     if s["first_success"]:
         s["first_success"].pop("seconds")
     return s

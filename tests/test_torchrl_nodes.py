@@ -115,7 +115,8 @@ def test_a_node_that_cannot_express_a_setting_is_refused():
 def test_the_optimiser_is_built_from_its_node(name, cls, extra):
     _, _, _, opt = _learner(f"agent.optimizer={name}", "agent.lr=0.125")
     group = opt.param_groups[0]
-    assert type(opt) is cls and group["lr"] == 0.125 and group["foreach"] is True
+    # foreach off: the engine's Q network is one flat tensor, where the single-tensor step is faster
+    assert type(opt) is cls and group["lr"] == 0.125 and group["foreach"] is False
     assert {k: group[k] for k in extra} == extra
     _, _, _, opt = _learner(f"agent.optimizer={name}", f"+agent.torchrl.optimizer.{name}.weight_decay=0.5")
     assert opt.param_groups[0]["weight_decay"] == 0.5  # from the node
