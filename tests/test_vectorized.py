@@ -18,6 +18,7 @@ from torchrl.data import LazyTensorStorage
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 from torchrl.objectives import DQNLoss, HardUpdate
 
+from analysis.stats import fisher_exact_p, mann_whitney_p
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet
 from hopper_rl.agents.batched import BatchedPrioritizedSampler
 from hopper_rl.agents.group import BatchedUniformSampler, GroupReplayBuffer, StackedQNet
@@ -423,32 +424,6 @@ def test_an_agent_does_not_depend_on_its_companions_at_a_fixed_group_shape(tmp_p
     assert three[1][1] and three[1][2]
 
 
-def _mann_whitney_p(x: list[float], y: list[float]) -> float:
-    """Two-sided Mann-Whitney U test, normal approximation with tie correction (no scipy here)."""
-    import math
-
-    pooled = sorted((v, i) for i, v in enumerate(list(x) + list(y)))
-    ranks = [0.0] * len(pooled)
-    i = 0
-    ties = 0.0
-    while i < len(pooled):
-        j = i
-        while j + 1 < len(pooled) and pooled[j + 1][0] == pooled[i][0]:
-            j += 1
-        for m in range(i, j + 1):
-            ranks[pooled[m][1]] = (i + j) / 2 + 1
-        ties += (j - i + 1) ** 3 - (j - i + 1)
-        i = j + 1
-    n1, n2 = len(x), len(y)
-    u = sum(ranks[:n1]) - n1 * (n1 + 1) / 2
-    n = n1 + n2
-    var = n1 * n2 / 12 * ((n + 1) - ties / (n * (n - 1)))
-    if var <= 0:
-        return 1.0
-    z = (abs(u - n1 * n2 / 2) - 0.5) / math.sqrt(var)
-    return math.erfc(max(z, 0.0) / math.sqrt(2))
-
-
 @pytest.mark.slow
 def test_alone_and_in_a_group_agents_learn_the_same_in_distribution(tmp_path):
     # Across group sizes the contract is equality in distribution, not in bits: 12 seeds trained
@@ -462,13 +437,18 @@ def test_alone_and_in_a_group_agents_learn_the_same_in_distribution(tmp_path):
     group = _results(_jobs(tmp_path / "group", seeds))
     for read in (lambda r: r[0]["episodes"], lambda r: (r[0]["first_success"] or {"frames": 10**9})["frames"]):
         a, g = [read(alone[s]) for s in seeds], [read(group[s]) for s in seeds]
-        assert _mann_whitney_p(a, g) > 0.01, (a, g)
+        assert mann_whitney_p(a, g) > 0.01, (a, g)
 
 
-def test_mann_whitney_tells_shifted_samples_apart():
-    # the helper above can fail: two clearly shifted samples of 12 give p < 0.01, equal ones p = 1
-    assert _mann_whitney_p(list(range(12)), [v + 20 for v in range(12)]) < 0.01
-    assert _mann_whitney_p(list(range(12)), list(range(12))) > 0.9
+def test_the_two_sample_tests_against_known_values():
+    # Mann-Whitney: clearly shifted samples of 12 give p < 0.01, equal ones p = 1; 1..5 against
+    # 6..10 (no ties): the normal approximation with continuity correction gives p = 0.0122.
+    # Fisher: 1/10 against 9/10 is p = 0.0011 (two-sided), 5/10 against 5/10 is 1.
+    assert mann_whitney_p(list(range(12)), [v + 20 for v in range(12)]) < 0.01
+    assert mann_whitney_p(list(range(12)), list(range(12))) > 0.9
+    assert mann_whitney_p([1, 2, 3, 4, 5], [6, 7, 8, 9, 10]) == pytest.approx(0.0122, abs=2e-4)
+    assert fisher_exact_p(1, 10, 9, 10) == pytest.approx(0.0011, abs=1e-4)
+    assert fisher_exact_p(5, 10, 5, 10) == pytest.approx(1.0)
 
 
 # -- the launcher, end to end ------------------------------------------------------------------------
