@@ -4,6 +4,7 @@ build.py's table counts what the jobs' summary.json and episodes.csv say."""
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -14,9 +15,20 @@ import yaml
 from hopper_rl.errors import HopperError
 from hopper_rl.plan import plan
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments" / "positive_control"))
-import build  # noqa: E402
-import starts  # noqa: E402
+HERE = Path(__file__).resolve().parents[1] / "experiments" / "positive_control"
+
+
+def _load(name: str, file: Path):
+    """Import an experiment script under its own name (tests/test_experiments_build.py imports another ``build``)."""
+    spec = importlib.util.spec_from_file_location(name, file)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+starts = _load("positive_control_starts", HERE / "starts.py")
+build = _load("positive_control_build", HERE / "build.py")
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +61,7 @@ def test_start_cell_beyond_the_route_is_an_error(cfg_b, d):
 
 
 def _fake_job(job_dir: Path, *, seed: int, gamma: float, start: list[int], d: int, reached: bool, optimal: bool,
-              first: int | None, success: list[int]) -> None:
+              first: int | None, success: list[int], ever: bool | None = None) -> None:
     """A job directory as a vectorised positive-control sweep writes it (the keys build.py reads)."""
     (job_dir / ".hydra").mkdir(parents=True)
     (job_dir / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(
@@ -65,13 +77,21 @@ def _fake_job(job_dir: Path, *, seed: int, gamma: float, start: list[int], d: in
         "greedy": {"path": route if reached else route[:2], "reached": reached, "energy": 0.1 if reached else None,
                    "steps": d if reached else 1, "discounted_return": 0.0, "episode_return": 0.0},
         "optimal": optimal, "steps_ratio": 1.0 if reached else None,
-        "gaps": {"energy": 0.0 if optimal else None, "discounted": 0.1},
+        "gaps": {"energy": 0.0 if optimal else (0.15 if reached else None), "discounted": 0.0 if reached and not optimal
+                 else 0.1},
         "oracle": {"min_energy": 0.1, "min_energy_steps": d, "min_energy_path": route,
                    "discounted_optimum": 1.0, "discounted_reaches_goal": True},
         "resumes": 0, "stop_rule": "stable", "fixed_point": None,
         "vectorized": {"agents": 2, "aggregate_frames_per_second": 4000.0},
     }
     (job_dir / "summary.json").write_text(json.dumps(summary))
+    ever = reached if ever is None else ever  # a greedy evaluation reached the goal (the first of two)
+    with (job_dir / "evals.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["episode", "frames", "seconds", "reached", "energy", "steps", "discounted_return", "energy_gap",
+                    "value_change", "path"])
+        for i in (1, 2):
+            w.writerow([i, 1000 * i, 1.0 * i, int(ever and i == 1), "", 3, 0.0, "", 0.1, "[[0, 0]]"])
     with (job_dir / "episodes.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["episode", "frames", "seconds", "steps", "return", "success", "epsilon", "loss", "qtarget"])
@@ -84,9 +104,13 @@ def test_build_tables_a_fake_sweep(tmp_path):
     # seed 0: greedy path optimal, first success at frame 300, 10 episodes, the last 2 (20 %): 0, 1
     _fake_job(sweeps / "g0.9" / "0", seed=0, gamma=0.9, start=[21, 9], d=10, reached=True, optimal=True,
               first=300, success=[0, 0, 1, 0, 0, 1, 0, 1, 0, 1])
-    # seed 1: never succeeds, 7 episodes, the last ceil(1.4) = 2: 0, 0
+    # seed 1: first success at 700, a greedy path that reached the goal once and was lost; 7 episodes, the last
+    # ceil(1.4) = 2: 0, 0
     _fake_job(sweeps / "g0.9" / "1", seed=1, gamma=0.9, start=[21, 9], d=10, reached=False, optimal=False,
-              first=None, success=[0] * 7)
+              first=700, success=[0, 0, 1, 0, 0, 0, 0], ever=True)
+    # seed 3: never succeeds, never reaches; 5 episodes, the last one: 0
+    _fake_job(sweeps / "g0.9" / "3", seed=3, gamma=0.9, start=[21, 9], d=10, reached=False, optimal=False,
+              first=None, success=[0] * 5)
     # seed 2: reaches, not optimal, first success at 1500, the last 1 of 5 episodes: 1
     _fake_job(sweeps / "g0.9" / "2", seed=2, gamma=0.9, start=[21, 9], d=10, reached=True, optimal=False,
               first=1500, success=[0, 0, 0, 0, 1])
@@ -103,15 +127,22 @@ def test_build_tables_a_fake_sweep(tmp_path):
 
     assert set(cells) == {(10, 0.9), (10, 0.99)}
     c = cells[10, 0.9]
-    assert (c.n, c.reached, c.optimal) == (3, 2, 1)
-    assert c.tail_success == pytest.approx(0.5) and (c.tail_min, c.tail_max) == (0.0, 1.0)
-    assert (c.first_k, c.first_median) == (2, 900)  # median of 300 and 1500; the seed without one left out
+    assert (c.n, c.reached, c.optimal) == (4, 2, 1)
+    assert c.tail_success == pytest.approx(1.5 / 4) and (c.tail_min, c.tail_max) == (0.0, 1.0)
+    assert (c.first_k, c.first_median) == (3, 700)  # median of 300, 700 and 1500; the seed without one left out
+    assert c.ever_reached == 3  # seeds 0, 1 and 2: a greedy evaluation that reached the goal
+    assert c.gamma_optimal == 1  # seed 2: discounted gap 0 (the γ-optimum), seed 0's min-energy path is not
     c = cells[10, 0.99]
     assert (c.n, c.reached, c.optimal, c.tail_success, c.first_k, c.first_median) == (1, 1, 0, 1.0, 1, 900)
+    assert c.gamma_optimal == 1
 
     text = (out / "README.md").read_text()
-    assert "| 10 | [21, 9] | 0.9 | 2/3 | 1/3 | 0.50 [0.00, 1.00] | 900 (2/3) |" in text
-    assert "| 10 | [21, 9] | 0.99 | 1/1 | 0/1 | 1.00 [1.00, 1.00] | 900 (1/1) |" in text
+    # d, start, γ, the oracle's γ-optimum, reached at some evaluation, final path reaches, γ-optimal, min-energy
+    # optimal, energy above the minimum, behaviour success, first success
+    assert ("| 10 | [21, 9] | 0.9 | 8, 0.25 | 3/4 | 2/4 | 1/4 | 1/4 | 0.075 [0.15] | 0.38 [0.00, 1.00] | 700 (3/4) |"
+            in text)
+    assert ("| 10 | [21, 9] | 0.99 | 8, 0.25 | 1/1 | 1/1 | 1/1 | 0/1 | 0.15 [0.15] | 1.00 [1.00, 1.00] | 900 (1/1) |"
+            in text)
     assert "g0.99/1" in text  # the unfinished job is listed
     assert "nice -n 19 python -m hopper_rl.run" in text
     assert "/tmp" not in text and str(tmp_path) not in text  # no path outside the repo

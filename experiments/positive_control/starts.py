@@ -47,3 +47,19 @@ def start_cell(d: int, cfg: DictConfig | None = None) -> Cell:
     if not 1 <= int(d) <= steps:
         raise HopperError(f"d must be in 1..{steps} (the min-energy route's steps), got {d}")
     return tuple(path[-1 - int(d)])
+
+
+def gamma_optimum(start: Cell, gamma: float) -> tuple[int, float] | None:
+    """Steps and energy of the oracle's γ-discounted optimal path from ``start`` on terrain B (what the
+    agent's objective prefers: with γ < 1 the goal reward favours fewer steps over less energy);
+    ``None`` when that optimum does not reach the goal."""
+    from hopper_rl.oracle import build_model, path_energy
+
+    cfg = compose_exp(["+exp=terrainB", f"terrain.start=[{start[0]},{start[1]}]", f"agent.gamma={gamma}"])
+    terrain = make_terrain(cfg.terrain)
+    rewards = make_rewards(cfg.env.reward)
+    plan = solve(terrain, rewards, float(gamma), str(cfg.env.off_map))
+    path = plan.discounted.path
+    if path is None:
+        return None
+    return len(path) - 1, path_energy(build_model(terrain, rewards, str(cfg.env.off_map)), path)
