@@ -1,7 +1,9 @@
 """Real small bodies (issue 14): §2.1 on meshes, sites, local gravity, the models themselves.
 
-Tests marked ``bodies`` need the fetched shape models (``make bodies``; CI runs ``make test-bodies``);
-the rest run on made-up bodies with known answers.
+Tests marked ``bodies`` need the ``bodies`` extra (trimesh with Embree, polyhedral-gravity), and
+those on real bodies the fetched shape models too: ``make test-bodies`` installs the extra and
+fetches the models (``make bodies``; CI runs it). The rest (the cost-scale hooks, bad sites, the
+missing-model message) run in the default suite, on made-up bodies with known answers.
 """
 
 import json
@@ -73,6 +75,7 @@ def _expected_levels(window, n, l):  # noqa: E741
     return np.ceil(alt).astype(int) - 1, on_mesa, d
 
 
+@pytest.mark.bodies
 def test_conversion_on_analytic_body_gives_exact_levels():
     body = _cube_with_mesa()
     t = site_terrain(body, 0.0, 0.0, 600.0, 12, 12, 10.0)
@@ -87,6 +90,7 @@ def test_conversion_on_analytic_body_gives_exact_levels():
     assert np.allclose(np.linalg.norm(t.site.points, axis=-1), d)
 
 
+@pytest.mark.bodies
 def test_any_grid_size_and_start_goal_kept():
     body = _cube_with_mesa()
     t = site_terrain(body, 0.0, 0.0, 600.0, 6, 12, 10.0, start=(0, 5), goal=(11, 0))
@@ -154,6 +158,7 @@ def test_cli_site_out_of_range_is_one_line():
 
 # -- gravity --------------------------------------------------------------------------------------
 
+@pytest.mark.bodies
 def test_polyhedron_gravity_tends_to_point_mass_far_away():
     v, f = _box((-3000.0, -2000.0, -1000.0), (3000.0, 2000.0, 1000.0))  # 6 x 4 x 2 km, elongated
     rho = 2000.0
@@ -172,6 +177,7 @@ def test_polyhedron_gravity_tends_to_point_mass_far_away():
     assert abs(g_near[0] / (G * mass / np.linalg.norm(near[0]) ** 2) - 1.0) > 0.3
 
 
+@pytest.mark.bodies
 def test_relative_gravity_on_a_cube_face_is_near_one():
     body = _cube_with_mesa()
     t = site_terrain(body, 0.0, 0.0, 600.0, 6, 6, 10.0, gravity=True)
@@ -342,6 +348,7 @@ def test_environment_steps_with_the_oracles_gravity_scaled_rewards():
     assert out["next", "reward"].item() == pytest.approx(model.reward[0, 3], rel=1e-6)  # float32 in the env
 
 
+@pytest.mark.bodies
 def test_recording_holds_the_body_with_window_and_draped_paths(tmp_path):
     from hopper_rl.record.geometry import BODY_LIFT
     from hopper_rl.record.readback import component_values, row_counts

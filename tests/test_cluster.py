@@ -1,8 +1,9 @@
 """Sweeps on real cluster engines: Ray (a local runtime, and a head node started for the test) and
 Slurm (a single-node cluster on loopback, ``scripts/slurm_local.sh``).
 
-The local-Ray sweep is in the default suite (about 20 s); the head-node and Slurm checks start
-daemons and take a minute or more, so they are marked ``cluster`` (``make test-cluster``).
+Every check is marked ``cluster`` and runs in ``make test-cluster``, which installs the ``ray`` and
+``sweep`` extras (the default suite installs no Ray): the local-Ray sweep (about 20 s), and the
+head-node and Slurm checks, which start daemons and take a minute or more.
 Every check ends by looking for Ray/Slurm processes it started and left behind.
 """
 
@@ -52,6 +53,7 @@ def _check_job(job: Path, seed: int) -> None:
     assert row_counts(job / "recording.rrd")["/metrics/steps"] == episodes
 
 
+@pytest.mark.cluster
 def test_ray_local_two_job_sweep(tmp_path):
     before = set(_processes(RAY_NAMES))
     d = tmp_path / "sweep"
@@ -66,8 +68,9 @@ def test_ray_local_two_job_sweep(tmp_path):
     assert not left, f"Ray processes left behind: {left}"
 
 
+@pytest.mark.cluster
 def test_ray_launcher_is_installed():
-    # The ray extra is part of `make test`'s install: a missing plugin is an error, not a skip.
+    # The ray extra is part of `make test-cluster`'s install: a missing plugin is an error, not a skip.
     import hydra_plugins.hydra_ray_launcher  # noqa: F401
     import ray
 

@@ -1,35 +1,44 @@
 """The peer baseline (benchmarks/peers): the Gymnasium wrapper is our MDP, and the SB3 DQN runner
-returns well-formed, reproducible results. Needs the ``peers`` extra (``make test`` installs it):
-without it these tests error instead of skipping. Runs are bounded by frames, never by a wall-clock
-cap (``wall_cap_s=inf``), so no result depends on the machine's load."""
+returns well-formed, reproducible results. Marked ``peers``: ``make test-peers`` installs the
+``peers`` extra (Stable-Baselines3, Gymnasium) and runs them; the default suite deselects them. The
+extra's modules are imported by the ``peers`` fixture, not at the top, so that collecting the
+default suite imports none of them; without the extra these tests error instead of skipping. Runs
+are bounded by frames, never by a wall-clock cap (``wall_cap_s=inf``), so no result depends on the
+machine's load."""
 
 from __future__ import annotations
 
 import math
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from conftest import ROOT, random_levels
 
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from hopper_rl.env import Rewards, transition_table
+from hopper_rl.env.observations import observation_table
+from hopper_rl.errors import HopperError
+from hopper_rl.oracle import solve
+from hopper_rl.terrain import Terrain, discrete
 
-from gymnasium.utils.env_checker import check_env  # noqa: E402
+pytestmark = pytest.mark.peers
 
-from benchmarks.peers.gym_env import HopperGymEnv  # noqa: E402
-from benchmarks.peers.sb3_dqn import (  # noqa: E402
-    greedy_rollout,
-    is_optimal,
-    load_terrain,
-    make_dqn,
-    run_sb3_dqn,
-)
-from hopper_rl.env import Rewards, transition_table  # noqa: E402
-from hopper_rl.env.observations import observation_table  # noqa: E402
-from hopper_rl.errors import HopperError  # noqa: E402
-from hopper_rl.oracle import solve  # noqa: E402
-from hopper_rl.terrain import Terrain, discrete  # noqa: E402
+
+@pytest.fixture(scope="module")
+def peers() -> SimpleNamespace:
+    """Gymnasium's env checker and benchmarks/peers' wrapper and SB3 runner (the peers extra)."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from gymnasium.utils.env_checker import check_env
+
+    from benchmarks.peers import sb3_dqn
+    from benchmarks.peers.gym_env import HopperGymEnv
+
+    return SimpleNamespace(check_env=check_env, HopperGymEnv=HopperGymEnv, greedy_rollout=sb3_dqn.greedy_rollout,
+                           is_optimal=sb3_dqn.is_optimal, load_terrain=sb3_dqn.load_terrain,
+                           make_dqn=sb3_dqn.make_dqn, run_sb3_dqn=sb3_dqn.run_sb3_dqn)
+
 
 # A 4 x 4 map with 2-level walls (hazards) across the direct routes: the optimum goes through
 # the gap at x = 2 and costs one hop and one roll (6 steps, energy 0.15).
@@ -50,21 +59,21 @@ def tiny() -> Terrain:
 
 @pytest.mark.parametrize("obs", ["vertices", "onehot", "patch"])
 @pytest.mark.parametrize("start_mode", ["fixed", "random"])
-def test_check_env(obs, start_mode):
-    check_env(HopperGymEnv(discrete(), observation=obs, start_mode=start_mode, max_steps=20),
-              skip_render_check=True)
+def test_check_env(peers, obs, start_mode):
+    peers.check_env(peers.HopperGymEnv(discrete(), observation=obs, start_mode=start_mode, max_steps=20),
+                    skip_render_check=True)
 
 
 @pytest.mark.parametrize("seed", range(10))
 @pytest.mark.parametrize("off_map", ["blocked", "hazard"])
-def test_transitions_equal_the_table(seed, off_map):
+def test_transitions_equal_the_table(peers, seed, off_map):
     rng = np.random.default_rng(seed)
     h, w = int(rng.integers(2, 6)), int(rng.integers(2, 6))
     t = Terrain(random_levels(rng, h, w), (0, 0), (w - 1, h - 1))
     rewards = Rewards(walk=-0.01, roll=-0.05, hop=-0.1, goal=10.0, hazard=-5.0)
     tab = transition_table(t.levels, t.goal, rewards, off_map)
     obs_table = observation_table(t, "vertices")
-    env = HopperGymEnv(t, rewards, off_map, max_steps=100)
+    env = peers.HopperGymEnv(t, rewards, off_map, max_steps=100)
     for s in range(h * w):
         for a in range(4):
             obs, info = env.reset(options={"state": s})
@@ -78,9 +87,9 @@ def test_transitions_equal_the_table(seed, off_map):
             assert info["reached_goal"] == bool(tab.reached_goal[s, a])
 
 
-def test_truncation_is_distinct_from_termination():
+def test_truncation_is_distinct_from_termination(peers):
     t = Terrain(np.array([[0, 0, 0], [0, 0, 0], [0, 0, 5]]), (0, 0), (1, 0))
-    env = HopperGymEnv(t, max_steps=3)
+    env = peers.HopperGymEnv(t, max_steps=3)
     env.reset()
     for i in range(3):  # bump into the top wall: never terminates
         _, _, terminated, truncated, _ = env.step(0)
@@ -93,19 +102,19 @@ def test_truncation_is_distinct_from_termination():
     assert terminated and not truncated and reward == Rewards().hazard
 
 
-def test_seeded_reset_and_bad_input():
-    env = HopperGymEnv(discrete(), start_mode="random")
+def test_seeded_reset_and_bad_input(peers):
+    env = peers.HopperGymEnv(discrete(), start_mode="random")
     firsts = [env.reset(seed=7)[1]["state"] for _ in range(2)]
     assert firsts[0] == firsts[1] != env.terrain.index(env.terrain.goal)
-    assert HopperGymEnv(discrete()).reset(seed=3)[1]["cell"] == [2, 27]  # fixed: the paper's start
+    assert peers.HopperGymEnv(discrete()).reset(seed=3)[1]["cell"] == [2, 27]  # fixed: the paper's start
     with pytest.raises(HopperError):
         env.reset(options={"cell": (30, 0)})
     with pytest.raises(HopperError):
         env.step(4)
 
 
-def test_greedy_rollout_outcomes_and_optimality():
-    env = HopperGymEnv(tiny())
+def test_greedy_rollout_outcomes_and_optimality(peers):
+    env = peers.HopperGymEnv(tiny())
     plan = solve(env.terrain)
     assert plan.min_energy is not None
     # The oracle's own path, as a per-cell action table, is optimal.
@@ -113,12 +122,12 @@ def test_greedy_rollout_outcomes_and_optimality():
     deltas = {(0, -1): 0, (0, 1): 1, (-1, 0): 2, (1, 0): 3}
     for (x0, y0), (x1, y1) in zip(plan.min_energy.path, plan.min_energy.path[1:], strict=False):
         actions[env.terrain.index((x0, y0))] = deltas[(x1 - x0, y1 - y0)]
-    g = greedy_rollout(actions, env)
+    g = peers.greedy_rollout(actions, env)
     assert g.outcome == "goal" and g.path == plan.min_energy.path
     assert g.energy == plan.min_energy.energy and g.steps == plan.min_energy.steps
-    assert is_optimal(g, plan.min_energy.energy, plan.min_energy.steps)
-    assert greedy_rollout(np.zeros(16, dtype=np.int64), env).outcome == "loop"  # up into the wall
-    assert greedy_rollout(np.ones(16, dtype=np.int64), env).outcome == "hazard"  # down onto level 2
+    assert peers.is_optimal(g, plan.min_energy.energy, plan.min_energy.steps)
+    assert peers.greedy_rollout(np.zeros(16, dtype=np.int64), env).outcome == "loop"  # up into the wall
+    assert peers.greedy_rollout(np.ones(16, dtype=np.int64), env).outcome == "hazard"  # down onto level 2
 
 
 def _without_timing(r: dict) -> dict:
@@ -129,8 +138,8 @@ def _without_timing(r: dict) -> dict:
     return out
 
 
-def test_short_sb3_run_is_well_formed_and_reproducible():
-    runs = [run_sb3_dqn(tiny(), seed=1, wall_cap_s=math.inf, max_frames=500, eval_every=100) for _ in range(2)]
+def test_short_sb3_run_is_well_formed_and_reproducible(peers):
+    runs = [peers.run_sb3_dqn(tiny(), seed=1, wall_cap_s=math.inf, max_frames=500, eval_every=100) for _ in range(2)]
     r = runs[0]
     for key in ("reached_optimal", "seconds", "frames", "final_energy", "final_steps", "oracle_energy",
                 "oracle_steps"):
@@ -144,8 +153,8 @@ def test_short_sb3_run_is_well_formed_and_reproducible():
     assert _without_timing(runs[0]) == _without_timing(runs[1])
 
 
-def test_paper_settings_reach_sb3():
-    model = make_dqn(HopperGymEnv(tiny()), seed=0, total_frames=36_000)
+def test_paper_settings_reach_sb3(peers):
+    model = peers.make_dqn(peers.HopperGymEnv(tiny()), seed=0, total_frames=36_000)
     assert (model.batch_size, model.buffer_size, model.gamma) == (32, 20_000, 0.9)
     assert model.target_update_interval == 300 and model.learning_starts == 200
     assert model.exploration_fraction == pytest.approx(0.1)  # 3600 of 36000 frames
@@ -155,13 +164,13 @@ def test_paper_settings_reach_sb3():
     assert [m.out_features for m in linears] == [15, 15, 4]
 
 
-def test_load_terrain_matches_the_generators():
-    assert np.array_equal(load_terrain("discrete").levels, discrete().levels)
-    assert load_terrain("B", perturb=4).perturbed  # §4.2.2: 36 cells
-    assert len(load_terrain("B", perturb=4).perturbed) == 36
+def test_load_terrain_matches_the_generators(peers):
+    assert np.array_equal(peers.load_terrain("discrete").levels, discrete().levels)
+    assert peers.load_terrain("B", perturb=4).perturbed  # §4.2.2: 36 cells
+    assert len(peers.load_terrain("B", perturb=4).perturbed) == 36
 
 
-def test_sb3_reaches_the_optimum_on_the_tiny_map():
+def test_sb3_reaches_the_optimum_on_the_tiny_map(peers):
     # ~1000 frames (2 s) with torch 2.14.1 / SB3 2.9.2; the frame budget leaves a wide margin.
-    r = run_sb3_dqn(tiny(), seed=0, wall_cap_s=math.inf, max_frames=30_000, eval_every=250)
+    r = peers.run_sb3_dqn(tiny(), seed=0, wall_cap_s=math.inf, max_frames=30_000, eval_every=250)
     assert r["reached_optimal"], r

@@ -83,11 +83,13 @@ def _compose_launcher(name: str):
 
 @pytest.mark.parametrize("name,target", [
     ("parallel", "JoblibLauncher"), ("isolated", "LocalLauncher"), ("slurm", "SlurmLauncher"),
-    ("ray_local", "RayLauncher"), ("ray_cluster", "RayLauncher"),
+    pytest.param("ray_local", "RayLauncher", marks=pytest.mark.cluster),
+    pytest.param("ray_cluster", "RayLauncher", marks=pytest.mark.cluster),
 ])
 def test_launcher_presets_compose(name, target):
-    # The sweep and ray extras are part of `make test`'s install: a missing launcher plugin makes
-    # this fail (Hydra cannot compose the preset), it is not skipped.
+    # The sweep extra is part of `make test`'s install, the ray extra of `make test-cluster`'s (the
+    # Ray presets are marked cluster): a missing launcher plugin makes this fail (Hydra cannot
+    # compose the preset), it is not skipped.
     cfg = _compose_launcher(name)
     assert cfg.hydra.launcher._target_.endswith(target)
     if name == "slurm":
