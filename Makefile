@@ -103,8 +103,9 @@ bench-peers: $(VENV)/.installed-peers
 # The documentation site (mkdocs.yml, docs/) into site/; --strict: a broken link or reference fails.
 # Offline: no web fonts, no plugin that downloads. docs/hooks.py adds the config reference
 # (from conf/) and the repository's experiment and benchmark pages at build time.
+# NO_MKDOCS_2_WARNING silences Material's end-of-life banner.
 docs: $(VENV)/.installed-docs
-	$(VENV)/bin/mkdocs build --strict $(ARGS)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict $(ARGS)
 
 clean:
 	rm -rf $(VENV) outputs multirun site .pytest_cache .ruff_cache

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # A Ray "cluster" of one head node on this machine, a sweep onto it through
 # hydra/launcher=ray_cluster, and the head stopped by its PID afterwards -- the stand-in for a real
-# Ray cluster (README "Running on a cluster").
+# Ray cluster (docs/sweeps.md, "Running on a cluster").
 #
 #   scripts/ray_head_local.sh [HYDRA OVERRIDES...]        e.g.  agent=fast terrain=B seed=0,1
 #

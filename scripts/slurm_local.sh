@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # A single-node Slurm cluster on this machine (Debian slurm-wlm + munge: one slurmctld and one
 # slurmd on 127.0.0.1), a 4-job sweep through hydra/launcher=slurm (submitit) on it, and every
-# daemon stopped by its PID at the end -- the stand-in for a real Slurm cluster (README "Running
-# on a cluster"). Run as root (slurmd must be); needs `apt-get install -y slurm-wlm munge`.
+# daemon stopped by its PID at the end -- the stand-in for a real Slurm cluster (docs/sweeps.md,
+# "Running on a cluster"). Run as root (slurmd must be); needs `apt-get install -y slurm-wlm munge`.
 #
 #   scripts/slurm_local.sh [WORKDIR]        (default: a new /tmp/hopper_slurm.XXXXXX)
 #

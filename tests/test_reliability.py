@@ -1,4 +1,4 @@
-"""Reliability: bad input, determinism, interruption and resume, sweeps (README: Reliability).
+"""Reliability: bad input, determinism, interruption and resume, sweeps (docs/reliability.md).
 
 Bad input goes through the real command lines (``python -m hopper_rl.run`` / ``hopper_rl.evaluate``);
 the bad-checkpoint cases also run in-process (one subprocess of the evaluate CLI costs ~6 s of

@@ -12,7 +12,7 @@ homogeneous solid.
 **Coordinates.** A site is ``[latitude, longitude]`` in degrees, planetocentric, in the model's
 own frame: latitude from its x-y plane towards +z, longitude east-positive from +x towards +y.
 Stellarium's frames are not the IAU body-fixed frames for every body (Phobos' long axis lies along
-the model's y, not x), so named features are located in the model (see the README).
+the model's y, not x), so named features are located in the model (see docs/bodies.md).
 
 **Window on the surface.** The window is a square ``window`` metres a side in the plane
 perpendicular to the site's direction ``u = (lat, lon)`` from the centre of mass, with x (columns)
