@@ -91,6 +91,11 @@ def mirror(tmp_path_factory) -> Path:
     """The repository as symlinks in a temporary folder, so the README's commands write there."""
     venv = ROOT / ".venv" / "bin" / "python"
     assert venv.exists(), f"the README's commands use {venv.relative_to(ROOT)}: run `make test`, which creates it"
+    # an out-of-date .venv would be reinstalled by the README's `make` from the mirror, as an
+    # editable install of the temporary folder: refuse instead
+    base = ROOT / ".venv" / ".installed-base"
+    assert base.exists() and base.stat().st_mtime >= (ROOT / "pyproject.toml").stat().st_mtime, \
+        "the .venv is older than pyproject.toml: run `make test` first, which brings it up to date"
     d = tmp_path_factory.mktemp("readme")
     for entry in ROOT.iterdir():
         if entry.name not in NOT_MIRRORED:
