@@ -31,6 +31,7 @@ setup-%: $(VENV)/.installed-%
 	@:
 
 .PRECIOUS: $(VENV)/.installed-%   # markers made through setup-% are kept, not deleted as intermediates
+.NOTPARALLEL:                      # one pip at a time into the one venv, even under make -j
 
 # make run: the design card's job, the paper's agent on its perturbed map B+4% (+exp=perturb4pct),
 # RUN_SEEDS seeds at once (hydra/launcher=vectorized), RUN_FRAMES frames each -- sized to finish in
