@@ -27,12 +27,14 @@ differs in anything but :data:`hopper_rl.config.NOT_LEARNING_KEYS` (:func:`confi
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.checkpoint import GlobalRNGState
 from torchrl.data import TensorDictReplayBuffer
@@ -191,3 +193,36 @@ def config_changes(trained: Mapping, current: Mapping) -> list[str]:
         if a.get(key, "<absent>") != b.get(key, "<absent>"):
             changes.append(f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}")
     return changes
+
+
+def previous_run(cfg: Any, path: Path, terrain: Terrain) -> dict | None:
+    """The checkpoint at ``path`` a run with ``cfg`` continues from (``resume=true``; finished or
+    not), or None for a fresh start. One-line refusals: a fresh start where an unfinished run lies
+    (forgetting ``resume=true`` must not overwrite a night's work; a finished run may be
+    overwritten), and a resume whose settings (but :data:`RESUMABLE_CHANGES`) or map differ."""
+    resume = bool(cfg.get("resume", False))
+    if not path.exists():
+        if resume:
+            print(f"resume: no {path.name} in {path.parent}; starting from the beginning", file=sys.stderr)
+        return None
+    try:
+        ckpt = load_checkpoint(path)
+    except HopperError:
+        if resume:
+            raise
+        return None  # a fresh run replaces whatever that file was
+    status = ckpt.get("status", "finished")  # checkpoints from before resume support are final ones
+    if not resume:
+        if status != "finished":
+            raise HopperError(f"{path} holds an unfinished run ({status} at frame {ckpt.get('frames')}): add "
+                              f"resume=true to continue it, or choose another hydra.run.dir")
+        return None
+    changes = config_changes(ckpt["config"], OmegaConf.to_container(cfg, resolve=True))
+    if changes:
+        shown = "; ".join(changes[:3]) + (f"; and {len(changes) - 3} more" if len(changes) > 3 else "")
+        raise HopperError(f"cannot resume {path}: settings differ from the checkpoint's ({shown})")
+    if ckpt["terrain"] != terrain_state(terrain):
+        raise HopperError(f"cannot resume {path}: the terrain differs from the checkpoint's (map file changed?)")
+    if status != "finished" and not isinstance(ckpt.get("resume"), dict):
+        raise HopperError(f"{path}: damaged checkpoint: no resume state")
+    return ckpt

@@ -81,7 +81,7 @@ from hopper_rl.config import CONFIG_DIR, DERIVED_KEYS
 from hopper_rl.env import make_env
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
-from hopper_rl.train.checkpoint import FORMAT, atomic_save, config_changes, load_checkpoint, terrain_state
+from hopper_rl.train.checkpoint import FORMAT, atomic_save, previous_run, terrain_state
 from hopper_rl.train.evaluation import greedy_rollout, oracle_scores
 from hopper_rl.train.inputs import Inputs
 from hopper_rl.train.interrupt import StopOnSignal
@@ -206,29 +206,11 @@ def job_status(job: Job) -> dict | None:
     ``resume=true`` must not overwrite a night's work); a resume whose settings (but
     ``record.*``, ``checkpoint.*``, ``progress``, ``threads``) or map differ from the checkpoint's;
     an unfinished checkpoint this engine did not write."""
-    path, resume = job.run_dir / CHECKPOINT, bool(job.cfg.get("resume", False))
-    if not path.exists():
-        if resume:
-            print(f"resume: no {CHECKPOINT} in {job.run_dir}; starting from the beginning", file=sys.stderr)
+    path = job.run_dir / CHECKPOINT
+    ckpt = previous_run(job.cfg, path, job.inputs.terrain)
+    if ckpt is None:
         return None
-    try:
-        ckpt = load_checkpoint(path)
-    except HopperError:
-        if resume:
-            raise
-        return None  # a fresh run replaces whatever that file was
     status = ckpt.get("status", "finished")
-    if not resume:
-        if status != "finished":
-            raise HopperError(f"{path} holds an unfinished run ({status} at frame {ckpt.get('frames')}): add "
-                              f"resume=true to continue it, or choose another hydra.run.dir")
-        return None
-    changes = config_changes(ckpt["config"], OmegaConf.to_container(job.cfg, resolve=True))
-    if changes:
-        shown = "; ".join(changes[:3]) + (f"; and {len(changes) - 3} more" if len(changes) > 3 else "")
-        raise HopperError(f"cannot resume {path}: settings differ from the checkpoint's ({shown})")
-    if ckpt["terrain"] != terrain_state(job.inputs.terrain):
-        raise HopperError(f"cannot resume {path}: the terrain differs from the checkpoint's (map file changed?)")
     if status == "finished":
         print(f"resume: the run in {job.run_dir} has finished; nothing to do", file=sys.stderr)
         summary = ckpt.get("summary")

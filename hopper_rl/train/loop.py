@@ -49,14 +49,13 @@ from hopper_rl.train.build import Parts, build, make_collector
 from hopper_rl.train.checkpoint import (
     FORMAT,
     atomic_save,
-    config_changes,
     global_rng_state,
-    load_checkpoint,
     load_replay,
     replay_state,
     set_global_rng_state,
     terrain_state,
 )
+from hopper_rl.train.checkpoint import previous_run as read_previous_run
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout, oracle_scores
 from hopper_rl.train.inputs import Inputs, prepare, validate
 from hopper_rl.train.interrupt import StopOnSignal
@@ -370,37 +369,9 @@ def restore_collection(run: Run, resume: dict) -> None:
 
 # -- a run, start to summary ------------------------------------------------------------------------
 def previous_run(cfg: DictConfig, run_dir: Path, inputs: Inputs) -> dict | None:
-    """The checkpoint this run continues from (``resume=true``), or None for a fresh start.
-
-    A fresh start refuses a directory holding an unfinished run, so forgetting ``resume=true``
-    cannot overwrite a night's work; it may overwrite a finished run (as before)."""
-    path = run_dir / CHECKPOINT
-    resume = bool(cfg.get("resume", False))
-    if not path.exists():
-        if resume:
-            print(f"resume: no {CHECKPOINT} in {run_dir}; starting from the beginning", file=sys.stderr)
-        return None
-    try:
-        ckpt = load_checkpoint(path)
-    except HopperError:
-        if resume:
-            raise
-        return None  # a fresh run replaces whatever that file was
-    status = ckpt.get("status", "finished")  # checkpoints from before resume support are final ones
-    if not resume:
-        if status != "finished":
-            raise HopperError(f"{path} holds an unfinished run ({status} at frame {ckpt.get('frames')}): add "
-                              f"resume=true to continue it, or choose another hydra.run.dir")
-        return None
-    changes = config_changes(ckpt["config"], OmegaConf.to_container(cfg, resolve=True))
-    if changes:
-        shown = "; ".join(changes[:3]) + (f"; and {len(changes) - 3} more" if len(changes) > 3 else "")
-        raise HopperError(f"cannot resume {path}: settings differ from the checkpoint's ({shown})")
-    if ckpt["terrain"] != terrain_state(inputs.terrain):
-        raise HopperError(f"cannot resume {path}: the terrain differs from the checkpoint's (map file changed?)")
-    if status != "finished" and not isinstance(ckpt.get("resume"), dict):
-        raise HopperError(f"{path}: damaged checkpoint: no resume state")
-    return ckpt
+    """The checkpoint this run continues from (``resume=true``), or None for a fresh start
+    (:func:`hopper_rl.train.checkpoint.previous_run`)."""
+    return read_previous_run(cfg, run_dir / CHECKPOINT, inputs.terrain)
 
 
 def finished_summary(ckpt: dict, run_dir: Path) -> dict:
