@@ -14,9 +14,11 @@ torch thread, ``--frames`` frames per measurement, ``--repeats`` rounds; each ro
 - ``TorchRL DQNTrainer``: ``torchrl.trainers.algorithms.DQNTrainer`` driving the same collector,
   loss, replay memory, optimiser, target updater and ε module (the loop the issue asked us to
   evaluate), PER.
-- ``fused engine, PER`` / ``uniform``: the same agent in ``hopper_rl.train.engine`` with one agent
-  (``hydra/launcher=vectorized`` with one job): batched tensors, the environment's raw tables, a
-  hand-written backward pass (``BatchedQNet.backward``), no Collector / TensorDict replay / DQNLoss.
+- ``fused engine, PER`` / ``uniform``: the same agent in ``hopper_rl.train.engine`` with one agent.
+  The rows in ``benchmarks/results/pipeline_overhead.md`` were measured on the fused engine with a
+  hand-written backward pass, since replaced by the autograd engine (``benchmarks/engine.py``
+  measures that one against SB3 and the fused engine); rerunning this script measures the engine
+  that ships under the old row names.
 - ``TorchRL Collector + PER replay only``: the TorchRL pipeline's first step alone: the same
   Collector (one frame per batch, the ε-greedy policy) extending the same prioritized TensorDict
   replay memory, with no learning: a floor under the TorchRL pipeline's time per frame.

@@ -33,7 +33,7 @@ ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
 LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
-EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.loop.Settings and train.vectorized
+EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.loop.Settings and train.engine
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
