@@ -275,11 +275,6 @@ class GroupHardUpdate(HardUpdate):
         else:
             self.counter += 1
 
-    @property
-    def copied(self) -> bool:
-        """Whether the last :meth:`step` copied (TorchRL resets its counter to 0 then)."""
-        return self.counter == 0
-
 
 class TransitionFields:
     """The layout of a stored transition: one row of ``2 * obs_dim + 3`` floats (observation,

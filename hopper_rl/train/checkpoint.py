@@ -226,3 +226,13 @@ def previous_run(cfg: Any, path: Path, terrain: Terrain) -> dict | None:
     if status != "finished" and not isinstance(ckpt.get("resume"), dict):
         raise HopperError(f"{path}: damaged checkpoint: no resume state")
     return ckpt
+
+
+# What restoring a checkpoint from another version of the code (or a damaged one) raises.
+RESTORE_ERRORS = (KeyError, RuntimeError, TypeError, ValueError, IndexError, AttributeError)
+
+
+def damaged(path: Path, exc: Exception) -> HopperError:
+    """The one-line refusal of a checkpoint at ``path`` that did not restore (``exc``)."""
+    first = str(exc).split("\n")[0]
+    return HopperError(f"cannot resume {path}: damaged or incompatible checkpoint ({type(exc).__name__}: {first})")

@@ -81,7 +81,7 @@ from hopper_rl.config import CONFIG_DIR, DERIVED_KEYS
 from hopper_rl.env import make_env
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
-from hopper_rl.train.checkpoint import FORMAT, atomic_save, previous_run, terrain_state
+from hopper_rl.train.checkpoint import FORMAT, RESTORE_ERRORS, atomic_save, damaged, previous_run, terrain_state
 from hopper_rl.train.evaluation import greedy_rollout, oracle_scores
 from hopper_rl.train.inputs import Inputs
 from hopper_rl.train.interrupt import StopOnSignal
@@ -413,22 +413,24 @@ class Learners:
 
     # -- one agent's slice of the learning state, for its checkpoint -------------------------------
     def state_of(self, k: int) -> dict:
-        """Agent k's learning state as tensors and plain containers (``torch.load(weights_only=True)``)."""
+        """Agent k's learning state beyond its networks, optimiser state and ε (which the checkpoint
+        holds at its top level, :meth:`_GroupRun.checkpoint`), as tensors and plain containers
+        (``torch.load(weights_only=True)``)."""
         replay, sampler = self.replay, self.replay.sampler
-        return {"qnet": self.net.state_dict_of(k), "target": self.net.state_dict_of(k, self.loss.target.flat),
-                "optimizer": self.optimizer_state_of(k), "epsilon": float(self.eps[k]),
-                "updates": self.updates, "target_counter": int(self.updater.counter),
+        return {"updates": self.updates, "target_counter": int(self.updater.counter),
                 "loss_sum": float(self.loss_sum[k]),
                 "replay": {"data": replay.storage.data[k, : len(replay)].clone(), "size": len(replay),
                            "cursor": replay.cursor, "sampler": sampler_state_of(sampler, k)}}
 
-    def load_states(self, states: list[dict]) -> None:
-        """Put the K agents back where their checkpoints (:meth:`state_of`) left them."""
+    def load_states(self, ckpts: list[dict]) -> None:
+        """Put the K agents back where their checkpoints left them: networks, optimiser state and ε
+        from the checkpoint's top level, the rest from :meth:`state_of`'s part of its resume state."""
         with torch.no_grad():
-            self.net.flat.copy_(self.net.flat_from([s["qnet"] for s in states]))
-            self.loss.target.flat.copy_(self.net.flat_from([s["target"] for s in states]))
-        self.load_optimizer_states([s["optimizer"] for s in states])
-        self.eps = torch.tensor([s["epsilon"] for s in states], dtype=torch.float32)
+            self.net.flat.copy_(self.net.flat_from([c["qnet"] for c in ckpts]))
+            self.loss.target.flat.copy_(self.net.flat_from([c["target"] for c in ckpts]))
+        self.load_optimizer_states([c["optimizer"] for c in ckpts])
+        self.eps = torch.tensor([c["epsilon"] for c in ckpts], dtype=torch.float32)
+        states = [c["resume"]["learner"] for c in ckpts]
         self.updates = int(states[0]["updates"])
         self.updater.counter = int(states[0]["target_counter"])
         self.loss_sum = torch.tensor([s["loss_sum"] for s in states], dtype=torch.float64)
@@ -526,9 +528,9 @@ def train_group(jobs: list[Job]) -> list[dict]:
     states = None if jobs[0].resume is None else [j.resume["resume"] for j in jobs]
     if states is not None:
         try:
-            learners.load_states([s["learner"] for s in states])
+            learners.load_states([j.resume for j in jobs])
         except RESTORE_ERRORS as exc:
-            raise damaged(jobs[0].run_dir, exc) from None
+            raise damaged(jobs[0].run_dir / CHECKPOINT, exc) from None
     logs = _open_logs(jobs)
     try:
         with StopOnSignal() as stop:
@@ -548,15 +550,6 @@ def train_group(jobs: list[Job]) -> list[dict]:
         for log in logs:
             log.close()
     return summaries
-
-
-RESTORE_ERRORS = (KeyError, RuntimeError, TypeError, ValueError, IndexError, AttributeError)
-
-
-def damaged(run_dir: Path, exc: Exception) -> HopperError:
-    first = str(exc).split("\n")[0]
-    return HopperError(f"cannot resume {run_dir / CHECKPOINT}: damaged or incompatible checkpoint "
-                       f"({type(exc).__name__}: {first})")
 
 
 class _GroupRun:
@@ -643,7 +636,7 @@ class _GroupRun:
                 log.values = s["log"]["values"]
             self.t0 = time.perf_counter() - float(states[0]["elapsed"])  # seconds columns continue
         except RESTORE_ERRORS as exc:
-            raise damaged(self.jobs[0].run_dir, exc) from None
+            raise damaged(self.jobs[0].run_dir / CHECKPOINT, exc) from None
 
     def checkpoint(self, status: str, k: int | None = None, summary: dict | None = None) -> None:
         """Every agent's (or agent k's) ``checkpoint.pt``, atomically: ``periodic`` and

@@ -48,7 +48,9 @@ from hopper_rl.errors import HopperError
 from hopper_rl.train.build import Parts, build, make_collector
 from hopper_rl.train.checkpoint import (
     FORMAT,
+    RESTORE_ERRORS,
     atomic_save,
+    damaged,
     global_rng_state,
     load_replay,
     replay_state,
@@ -329,15 +331,6 @@ def save(run: Run, status: str, summary: dict | None = None) -> None:
     }, run.run_dir / CHECKPOINT)
 
 
-def damaged(run_dir: Path, exc: Exception) -> HopperError:
-    first = str(exc).split("\n")[0]
-    return HopperError(f"cannot resume {run_dir / CHECKPOINT}: damaged or incompatible checkpoint "
-                       f"({type(exc).__name__}: {first})")
-
-
-RESTORE_ERRORS = (KeyError, RuntimeError, TypeError, ValueError, AttributeError)
-
-
 def restore(parts: Parts, state: RunState, ckpt: dict, run_dir: Path) -> None:
     """Put a fresh build back where the checkpoint left it (but the collector and the generators:
     :func:`restore_collection`). Nothing is written before this succeeds."""
@@ -352,7 +345,7 @@ def restore(parts: Parts, state: RunState, ckpt: dict, run_dir: Path) -> None:
         load_replay(parts.buffer, resume["replay"])
         state.load_state_dict(resume)
     except RESTORE_ERRORS as exc:  # e.g. a checkpoint from another version of the code
-        raise damaged(run_dir, exc) from None
+        raise damaged(run_dir / CHECKPOINT, exc) from None
     state.progress.resumes += 1
 
 
@@ -364,7 +357,7 @@ def restore_collection(run: Run, resume: dict) -> None:
         run.parts.env.rng.set_state(resume["env"]["rng"])
         set_global_rng_state(resume["rng"])
     except RESTORE_ERRORS as exc:
-        raise damaged(run.run_dir, exc) from None
+        raise damaged(run.run_dir / CHECKPOINT, exc) from None
 
 
 # -- a run, start to summary ------------------------------------------------------------------------
