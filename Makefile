@@ -4,8 +4,8 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 ARGS   ?=
 
-.PHONY: setup run test test-browser test-slow test-cluster test-peers test-bodies lint bench bench-peers \
-        bodies docs clean
+.PHONY: setup run test test-browser test-slow test-cluster test-peers test-bodies test-stats lint bench \
+        bench-peers bodies verdict docs clean
 
 # One virtual environment, filled stage by stage: `make setup` installs the package and its base
 # dependencies (all `make run` imports); each stage adds only the extras it needs, once, with a
@@ -90,6 +90,16 @@ bodies: $(VENV)/.installed-base
 # The tests that need the bodies extra (trimesh, Embree, polyhedral-gravity) and the fetched models
 test-bodies: $(VENV)/.installed-dev $(VENV)/.installed-bodies bodies
 	HOPPER_RL_BODIES="$(BODIES_DIR)" $(PY) -m pytest -m bodies $(ARGS)
+
+# VERDICT.md's statistics (lifelines' Kaplan-Meier, rliable's stratified bootstrap: the stats extra)
+# recomputed from the committed results tables, and the tests that recompute them
+test-stats: $(VENV)/.installed-dev $(VENV)/.installed-stats
+	$(PY) -m pytest -m stats $(ARGS)
+
+# VERDICT.md, protocol/statistics.md and long_budget.md's summary from the committed results tables
+# (experiments/build.py runs the same after rebuilding the tables from sweeps)
+verdict: $(VENV)/.installed-stats
+	$(PY) experiments/verdict.py $(ARGS)
 
 lint: $(VENV)/.installed-dev
 	$(PY) -m ruff check .

@@ -11,7 +11,8 @@ from the measured numbers: Table 3's indicators beside the paper's, both reading
 ``experiments/protocol/readings.py`` reads it), both gaps to the oracle, one table row per run and
 the command of every sweep beside its numbers. Conditions are told apart by their overrides (one
 experiment may hold the paper's agent at two budgets, and ``agent=fast``). The overview table in
-``experiments/README.md`` (between its ``build.py`` markers) is rewritten from the same numbers.
+``experiments/README.md`` (between its ``build.py`` markers) is rewritten from the same numbers, and
+``experiments/verdict.py`` then writes VERDICT.md's numbers from these tables (the ``stats`` extra).
 Unfinished jobs are listed and skipped: a README reports what ran to the end.
 """
 
@@ -31,6 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 EXP_DIR = ROOT / "experiments"
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(EXP_DIR / "protocol"))  # readings.py: the protocol's two readings, one copy
+sys.path.insert(0, str(EXP_DIR))  # verdict.py: VERDICT.md's numbers from the tables this writes
 
 from omegaconf import OmegaConf  # noqa: E402
 from readings import LAST, behaviour, fmt, greedy_failure  # noqa: E402
@@ -524,6 +526,15 @@ def brief(every: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def run_record(run: Any) -> dict[str, Any]:
+    """A run's entry in ``results/runs.json``: its summary and the behaviour reading of its last
+    training episodes (from ``episodes.csv``, which is not committed: experiments/verdict.py reads
+    the behaviour from here)."""
+    success, steps = behaviour(Path(run.path))
+    return {**{k: v for k, v in run.summary.items() if k != "run_name"},
+            "behaviour": {"success_last": success, "median_steps_last": steps, "episodes_read": LAST}}
+
+
 def replace_between(text: str, begin: str, end: str, new: str) -> str:
     """``text`` with what lies between the ``begin`` and ``end`` marker lines replaced by ``new``."""
     if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
@@ -572,9 +583,8 @@ def main() -> int:
             shutil.rmtree(out)
         result = report(dirs[name], out)
         conds = experiment_conditions(name, result, commands)
-        runs_all = sorted((r.summary for r in result["collection"].runs), key=lambda s: (s["agent"], s["seed"]))
-        (out / "runs.json").write_text(json.dumps(
-            [{k: v for k, v in s.items() if k != "run_name"} for s in runs_all], indent=1) + "\n")
+        runs_all = sorted(result["collection"].runs, key=lambda r: (r.summary["agent"], r.summary["seed"]))
+        (out / "runs.json").write_text(json.dumps([run_record(r) for r in runs_all], indent=1) + "\n")
         terrain = make_terrain(result["collection"].runs[0].config.terrain)
         (EXP_DIR / name / "README.md").write_text(readme(name, conds, out, terrain, build_cmd) + "\n")
         every += conds
@@ -588,7 +598,10 @@ def main() -> int:
         shutil.rmtree(all_out)
     report(args.staging, all_out, figures=False)
     (all_out / "machine.txt").write_text(f"{platform.platform()} python {platform.python_version()}\n")
-    return 0
+    # VERDICT.md's numbers from the tables just written (the stats extra; one line if it is missing)
+    import verdict  # noqa: PLC0415 -- experiments/verdict.py, only here: the READMEs above need no stats extra
+
+    return verdict.main([])
 
 
 if __name__ == "__main__":

@@ -136,3 +136,13 @@ def test_the_same_condition_from_two_sweeps_is_named_by_sweep_or_refused_when_it
     result = report(dirs["terrainB"], tmp_path / "out", figures=False)
     with pytest.raises(SystemExit, match=r"seed\(s\) \[0\] in more than one sweep \(multirun/a, multirun/b\)"):
         build.experiment_conditions("terrainB", result, commands)
+
+
+def test_runs_json_records_carry_the_behaviour_of_the_last_episodes(tmp_path):
+    # verdict.py reads the behaviour from runs.json, since episodes.csv is not committed
+    rows = ["episode,steps,success"] + [f"{i},{1000 if i < 150 else 50},{int(i >= 150)}" for i in range(200)]
+    (tmp_path / "episodes.csv").write_text("\n".join(rows) + "\n")
+    run = type("R", (), {"path": tmp_path, "summary": {"seed": 3, "run_name": "x", "frames": 10}})()
+    rec = build.run_record(run)
+    assert rec == {"seed": 3, "frames": 10,
+                   "behaviour": {"success_last": 0.5, "median_steps_last": 525.0, "episodes_read": 100}}
