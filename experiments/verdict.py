@@ -349,6 +349,24 @@ def screening_numbers(root: Path) -> dict[str, Any]:
     }
 
 
+def pretraining_numbers(root: Path) -> dict[str, Any]:
+    """Fine-tuned from B against trained from scratch on B + 1-4 % (pretraining/README.md's tables:
+    first success k/10 per map), at 200,000 frames and released at ε = 0.1 (50,000 frames)."""
+    rows = md_rows((root / "pretraining" / "README.md").read_text())
+    out: dict[str, Any] = {}
+    for name, tuned in (("full", "fine-tuned from B"), ("eps01", "fine-tuned, ε 0.1")):
+        scratch = [_kn(c[2]) for c in rows if len(c) > 2 and c[1] == "from scratch"
+                   and len(c) == (10 if name == "full" else 6)]  # the two tables differ in width
+        ft = [_kn(c[2]) for c in rows if len(c) > 2 and c[1] == tuned]
+        if len(scratch) != 4 or len(ft) != 4:
+            raise SystemExit(f"error: pretraining/README.md: expected 4 maps a side in the {tuned!r} table, "
+                             f"found {len(scratch)} and {len(ft)}")
+        k1, n1 = sum(k for k, _ in ft), sum(n for _, n in ft)
+        k2, n2 = sum(k for k, _ in scratch), sum(n for _, n in scratch)
+        out[name] = {"fine_tuned": [k1, n1], "scratch": [k2, n2], "fisher_p": fisher_exact_p(k1, n1, k2, n2)}
+    return out
+
+
 def draws_numbers(root: Path) -> dict[str, Any]:
     with (root / "perturbation" / "draws.csv").open() as f:
         rows = list(csv.DictReader(f))
@@ -386,6 +404,7 @@ def numbers(root: Path = EXP) -> dict[str, Any]:
         "long_budget": long_budget_numbers(root),
         "screening": screening_numbers(root),
         "draws": draws_numbers(root),
+        "pretraining": pretraining_numbers(root),
     }
 
 
@@ -478,6 +497,14 @@ def statistics_md(N: dict[str, Any]) -> str:
             "|---|---|---|---|"]
     for pct, d in N["draws"]["levels"].items():
         out.append(f"| {pct} % | {d['draws']} | {d['route_optimal']}/{d['draws']} | {d['seed2020_energy']:.2f} |")
+    pt2 = N["pretraining"]
+    out += ["", "## Pre-training: fine-tuned from B against from scratch "
+            "([`../pretraining/`](../pretraining/README.md))", "",
+            "| budget | first success, fine-tuned | from scratch | Fisher p |", "|---|---|---|---|"]
+    for label, key in (("200,000 frames", "full"), ("released at ε = 0.1, 50,000 frames", "eps01")):
+        x = pt2[key]
+        out.append(f"| {label} | {x['fine_tuned'][0]}/{x['fine_tuned'][1]} | {x['scratch'][0]}/{x['scratch'][1]} | "
+                   f"{p_text(x['fisher_p'])} |")
     out += ["", "## The paper's values quoted", "",
             "Table 2 (Jiang et al. 2020): " + "; ".join(f"{k} {v}" for k, v in PAPER_TABLE2.items())
             + f". Table 3 (B + 1–4 %, one run each): first success after {num(lo)}–{num(hi)} frames, converged "
@@ -580,6 +607,15 @@ def claims_table(N: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def pretraining_block(N: dict[str, Any]) -> str:
+    f, e = N["pretraining"]["full"], N["pretraining"]["eps01"]
+    return (f"Fine-tuned from B against trained from scratch, the same maps, seeds and budget: first success in "
+            f"{f['fine_tuned'][0]} of {f['fine_tuned'][1]} against {f['scratch'][0]} of {f['scratch'][1]} (two-sided "
+            f"Fisher {p_eq(f['fisher_p'])}); released at ε = 0.1, by the same frame: {e['fine_tuned'][0]} of "
+            f"{e['fine_tuned'][1]} against {e['scratch'][0]} of {e['scratch'][1]} ({p_eq(e['fisher_p'])}). Starting "
+            "from B's looping networks finds the target in fewer runs, not more.")
+
+
 def screening_block(N: dict[str, Any]) -> str:
     sc = N["screening"]
     pt = sc["preset_tests"]
@@ -626,6 +662,7 @@ def outputs(root: Path = EXP) -> dict[Path, str]:
     long_budget = root / "protocol" / LONG_BUDGET.name
     vtext = replace_block(verdict.read_text(), "claims", claims_table(N), str(verdict))
     vtext = replace_block(vtext, "screening", screening_block(N), str(verdict))
+    vtext = replace_block(vtext, "pretraining", pretraining_block(N), str(verdict))
     ltext = replace_block(long_budget.read_text(), "summary", long_budget_table(N), str(long_budget))
     return {verdict: vtext, long_budget: ltext,
             root / "protocol" / STATS_MD.name: statistics_md(N),

@@ -102,7 +102,7 @@ def test_every_number_in_verdict_is_in_a_linked_results_table() -> None:
 def test_a_number_edited_by_hand_is_not_traced() -> None:
     text = VERDICT.read_text()
     assert "19 of 40 runs succeed" in text  # the generated claim this test edits
-    assert untraced(text.replace("19 of 40 runs succeed", "19 of 47 runs succeed"), _tables()) == ["47"]
+    assert untraced(text.replace("19 of 40 runs succeed", "19 of 4013 runs succeed"), _tables()) == ["4013"]
     assert untraced(text + "\nfirst success at 123,457 frames\n", _tables()) == ["123457"]
 
 
