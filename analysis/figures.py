@@ -24,7 +24,6 @@ from hopper_rl.record import colours as C  # noqa: E402
 from hopper_rl.terrain import Terrain, make_terrain  # noqa: E402
 
 DPI = 90  # keeps each PNG well under 300 KB (and a results folder of 7 experiments under ~5 MB)
-FIRST_EPISODES = 400  # the magnified window of Fig. 12
 
 
 def rgb(c: tuple[int, int, int]) -> tuple[float, float, float]:
@@ -148,58 +147,117 @@ def seed_statistics(series: list[np.ndarray], window: int) -> dict[str, np.ndarr
             "count": np.sum(~np.isnan(stack), axis=0), "smoothed": smoothed}
 
 
-def _seed_band(ax: plt.Axes, series: list[np.ndarray], label: str, colour: str, window: int,
-               limit: int | None = None) -> dict[str, np.ndarray] | None:
-    """Each seed thin, the median across seeds bold, the interquartile range shaded and the
-    min-max range shaded lighter (:func:`seed_statistics`). Why the median: a seed whose episodes
-    run to the step cap (1000) beside seeds at the optimum's ~50 drags a mean to the middle, where
-    no seed is."""
-    if limit is not None:
-        series = [s[:limit] for s in series]
-    series = [s for s in series if len(s)]
-    if not series:
-        return None
-    st = seed_statistics(series, window)
-    for s in st["smoothed"] if len(series) > 1 else []:
-        ax.plot(np.arange(1, len(s) + 1), s, color=colour, lw=0.5, alpha=0.35)
-    x = st["episode"]
-    ax.plot(x, st["median"], color=colour, lw=1.3, label=label)
-    if len(series) > 1:
-        ax.fill_between(x, st["min"], st["max"], color=colour, alpha=0.08, lw=0, label="min-max over seeds")
-        ax.fill_between(x, st["q25"], st["q75"], color=colour, alpha=0.25, lw=0, label="interquartile range")
-    return st
+def rolling_median(y: np.ndarray, window: int) -> np.ndarray:
+    """The median of each episode's last ``window`` values (fewer at the start: no lag, no gap). Why
+    a median: steps per episode are bimodal here (an episode reaches the target in ~50 steps or runs to
+    the 1000-step cap), and a running mean of that is a level no episode has; the rolling median drops
+    only once most episodes of the window succeed."""
+    y = np.asarray(y, dtype=float)
+    if window <= 1 or len(y) < 2:
+        return y.copy()
+    head = np.array([np.median(y[: i + 1]) for i in range(min(window - 1, len(y)))])
+    if len(y) < window:
+        return head
+    body = np.median(np.lib.stride_tricks.sliding_window_view(y, window), axis=1)
+    return np.concatenate([head, body])
+
+
+def rolling_window(n_episodes: int) -> int:
+    """Episodes per rolling median: 25, or 1 % of the longest run once that is more (long runs)."""
+    return max(25, n_episodes // 100)
+
+
+SMALL_MULTIPLES = 10  # seeds drawn one panel each; beyond that the panels would be unreadable
 
 
 def fig_episode_metric(runs: list[Run], column: str, ylabel: str, path: Path, title: str,
-                       magnify: bool = True) -> Path:
-    """Figs. 11 + 12 (steps per episode, with the first 400 episodes magnified) and Figs. 13, 18
-    (accumulated Qtarget per episode)."""
-    series = [r.episodes.get(column, np.array([])) for r in runs]
+                       reading: str | None = None, optimum: float | None = None) -> Path:
+    """Figs. 11-12, 19, 20 (steps per episode) and Figs. 13, 18 (accumulated Qtarget per episode).
+
+    Top left: each seed's rolling median (thin, one colour per seed) under the median across seeds of
+    those rolling medians (bold) and their interquartile band, with the min-energy path's steps
+    dashed; top right: what the paper's figure shows (``reading``) beside what this figure shows; below:
+    one small panel per seed (its raw values as dots, its rolling median as a line, its first success
+    marked), so a seed is read on its own and not lost in the band."""
+    series = [np.asarray(r.episodes.get(column, np.array([])), dtype=float) for r in runs]
+    successes = [np.asarray(r.episodes.get("success", np.array([]))) for r in runs]
     n = max((len(s) for s in series), default=0)
-    window = max(1, n // 200)  # ~200 points across the full run: readable with tens of thousands of episodes
-    ncols = 2 if magnify else 1
-    fig, axes = plt.subplots(1, ncols, figsize=(6.2 * ncols, 3.6), squeeze=False)
-    seeds = ",".join(str(r.seed) for r in runs)
-    label = f"median over seeds {seeds}" if len(runs) > 1 else f"seed {seeds}"
-    ax = axes[0, 0]
-    _seed_band(ax, series, label + (f" (running mean of {window})" if window > 1 else ""), "tab:blue", window)
+    window = rolling_window(n)
+    rolled = [rolling_median(s, window) for s in series]
+    shown = list(range(min(len(runs), SMALL_MULTIPLES)))
+    cols = min(5, max(1, len(shown)))
+    rows_small = -(-len(shown) // cols) if shown else 0
+    fig = plt.figure(figsize=(12.4, 3.8 + 1.7 * rows_small))
+    grid = fig.add_gridspec(1 + rows_small, cols, height_ratios=[2.2] + [1.0] * rows_small, hspace=0.55,
+                            wspace=0.25)
+    ax = fig.add_subplot(grid[0, : max(1, cols - 2)] if cols > 2 else grid[0, 0])
+    colours = plt.get_cmap("tab10").colors
+    for i, r in enumerate(rolled):
+        if len(r):
+            ax.plot(np.arange(1, len(r) + 1), r, color=colours[i % 10], lw=0.8, alpha=0.8,
+                    label=f"seed {runs[i].seed}" if len(runs) <= SMALL_MULTIPLES else None)
+    present = [r for r in rolled if len(r)]
+    if len(present) > 1:
+        st = seed_statistics(present, 1)
+        # across seeds only where at least half of them ran that long: a median of the one or two
+        # longest seeds is not a statement about the seeds
+        keep = st["count"] >= max(2, (len(present) + 1) // 2)
+        x = st["episode"][keep]
+        ax.fill_between(x, st["q25"][keep], st["q75"][keep], color="0.5", alpha=0.25, lw=0,
+                        label="interquartile range over seeds")
+        ax.plot(x, st["median"][keep], color="k", lw=2.0, label="median over seeds (while half of them run)")
+    if optimum is not None:
+        ax.axhline(optimum, color=rgb(C.GOAL_COLOUR), lw=1.0, ls="--", label=f"min-energy path: {optimum:g} steps")
     ax.set_xlabel("episode")
-    ax.set_ylabel(ylabel)
+    ax.set_ylabel(f"{ylabel}\n(rolling median of {window} episodes)")
     ax.set_title(title, fontsize=9)
-    if n:
-        ax.legend(fontsize=7)
-    else:
+    if not n:
         ax.text(0.5, 0.5, "no finished episodes", transform=ax.transAxes, ha="center")
-    if magnify:
-        ax2 = axes[0, 1]
-        _seed_band(ax2, series, label, "tab:blue", 1, limit=FIRST_EPISODES)
-        shown = min(FIRST_EPISODES, max(n, 1))  # a short run: its whole length, not an empty axis
-        ax2.set_xlim(0, shown + 1)
-        ax2.set_xlabel("episode")
-        ax2.set_ylabel(ylabel)
-        ax2.set_title(f"first {shown} episodes (unsmoothed)"
-                      + ("" if n > FIRST_EPISODES else f"; the run had only {n}"), fontsize=9)
+    tax = fig.add_subplot(grid[0, cols - 2:] if cols > 2 else grid[0, -1])
+    tax.axis("off")
+    if n:  # beside the curves, not over them
+        tax.legend(*ax.get_legend_handles_labels(), fontsize=6.5, ncols=2, loc="lower left", frameon=False)
+    here = _here_text(rolled, successes, optimum)
+    tax.text(0.0, 1.0, "Paper: " + (reading or "no figure of this kind") + "\n\nHere: " + here,
+             transform=tax.transAxes, va="top", ha="left", fontsize=7.5, wrap=True)
+    ylim = (min((float(np.nanmin(s)) for s in series if len(s)), default=0.0),
+            max((float(np.nanmax(s)) for s in series if len(s)), default=1.0))
+    for k, i in enumerate(shown):
+        sax = fig.add_subplot(grid[1 + k // cols, k % cols])
+        s, r = series[i], rolled[i]
+        if len(s):
+            xs = np.arange(1, len(s) + 1)
+            sax.plot(xs, s, ".", ms=1.2, color="0.6")
+            sax.plot(xs, r, color=colours[i % 10], lw=1.2)
+            hit = np.flatnonzero(successes[i] > 0) if len(successes[i]) else []
+            if len(hit):
+                sax.axvline(hit[0] + 1, color=rgb(C.GREEDY_REACHED_COLOUR), lw=0.8, ls=":")
+        if optimum is not None:
+            sax.axhline(optimum, color=rgb(C.GOAL_COLOUR), lw=0.6, ls="--")
+        sax.set_ylim(ylim[0] - 0.03 * (ylim[1] - ylim[0]), ylim[1] + 0.03 * (ylim[1] - ylim[0]))
+        sax.set_title(f"seed {runs[i].seed}" + ("" if len(s) else ": no episodes"), fontsize=7)
+        if k // cols == rows_small - 1:
+            sax.set_xlabel("episode", fontsize=7)
+        sax.tick_params(labelsize=6)
+    if len(runs) > len(shown):
+        fig.text(0.5, 0.01, f"panels: the first {len(shown)} of {len(runs)} seeds", ha="center", fontsize=7)
     return _save(fig, path)
+
+
+def _here_text(rolled: list[np.ndarray], successes: list[np.ndarray], optimum: float | None) -> str:
+    """What this figure shows, in the terms of the paper's reading: episodes run, first successes,
+    and where each seed's rolling median ends."""
+    ends = [float(r[-1]) for r in rolled if len(r)]
+    if not ends:
+        return "no finished episodes."
+    lengths = [len(r) for r in rolled if len(r)]
+    first = sum(bool(len(s) and np.any(s > 0)) for s in successes)
+    text = (f"{len(ends)} seed(s), {min(lengths):,}–{max(lengths):,} episodes; a successful episode (dotted line) "
+            f"in {first} of {len(rolled)}; the rolling median ends at {min(ends):,.0f}–{max(ends):,.0f}")
+    if optimum is not None:
+        near = sum(e <= 1.5 * optimum for e in ends)
+        text += f", within 1.5 × the min-energy path's {optimum:g} steps in {near} of {len(ends)} seeds"
+    return text + "."
 
 
 def fig_energy_gap(runs: list[Run], path: Path, title: str) -> Path:

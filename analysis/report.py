@@ -36,6 +36,31 @@ PAPER_FIGS = {
 }
 
 
+# What the paper's episode figures show, in its own words (§4.1, §4.2.1) and Table 3: its figures are
+# images without published data, so the reading beside ours is the text's, not numbers read off a plot
+_STEPS_DISCRETE = ("Figs. 11-12: \"rapid convergence of the number of steps with training episodes\"; over the "
+                   "first 400 episodes (Fig. 12) the steps \"change sharply\"; at the final stage they \"do not "
+                   "change\", which \"may indicate convergence\" on the 48-step path of Fig. 10.")
+_STEPS_TERRAIN = ("Figs. 19-20: steps per episode fall as the agent learns and the DRL architecture \"may converge "
+                  "on an optimal trajectory\"; \"major variations in the early stages\" (topography, ε-greedy), "
+                  "\"occasional, large variations\" in the middle and late stages.")
+_QTARGET = ("Figs. 13, 18: each point is the accumulated Qtarget of an episode (\"the converged cumulative "
+            "return\"); the points show its \"gradual rise\" over training.")
+PAPER_READINGS = {
+    "discrete": {"steps": _STEPS_DISCRETE, "qtarget": _QTARGET},
+    "discrete_paper": {"steps": _STEPS_DISCRETE, "qtarget": _QTARGET},
+    "A": {"steps": _STEPS_TERRAIN, "qtarget": _QTARGET},
+    "B": {"steps": _STEPS_TERRAIN, "qtarget": _QTARGET},
+    "B+": {"steps": _STEPS_TERRAIN + " Table 3 (B + 1-4 %, one run each): converged after 4,296-7,665 episodes.",
+           "qtarget": _QTARGET},
+}
+
+
+def paper_readings(terrain_name: str) -> dict[str, str]:
+    key = "B+" if terrain_name.startswith("B+") else terrain_name
+    return PAPER_READINGS.get(key, {})
+
+
 def paper_figs(terrain_name: str) -> dict[str, str]:
     key = "B+" if terrain_name.startswith("B+") else terrain_name
     return PAPER_FIGS.get(key, {})
@@ -53,6 +78,7 @@ def group_figures(condition: str, runs: list[Run], out: Path,
     except HopperError as exc:  # e.g. a map file that has moved since the run
         return [], f"{condition}: terrain not rebuilt ({exc}); map figures left out"
     figs = paper_figs(terrain.name)
+    readings = paper_readings(terrain.name)
     seeds = ", ".join(str(r.seed) for r in runs)
     head = f"{condition} — terrain {terrain.name}, seeds {seeds}"
 
@@ -76,14 +102,21 @@ def group_figures(condition: str, runs: list[Run], out: Path,
         (cap("paths", "final greedy paths vs the oracle"),
          F.fig_paths(terrain, runs, out / f"{stem}__paths.png", f"{head}\nfinal greedy paths")),
         (cap("steps", "steps per episode"),
-         F.fig_episode_metric(runs, "steps", "steps", out / f"{stem}__steps.png", f"{head}\nsteps per episode")),
+         F.fig_episode_metric(runs, "steps", "steps", out / f"{stem}__steps.png", f"{head}\nsteps per episode",
+                              reading=readings.get("steps"),
+                              optimum=_optimum_steps(runs[0]))),
         (cap("qtarget", "accumulated Qtarget per episode"),
          F.fig_episode_metric(runs, "qtarget", "accumulated Qtarget", out / f"{stem}__qtarget.png",
-                              f"{head}\naccumulated Qtarget per episode", magnify=False)),
+                              f"{head}\naccumulated Qtarget per episode", reading=readings.get("qtarget"))),
         ("greedy path's energy gap to the oracle over training (not in the paper)",
          F.fig_energy_gap(runs, out / f"{stem}__energy_gap.png", f"{head}\nenergy gap of the greedy path")),
     ]
     return made, None
+
+
+def _optimum_steps(run: Run) -> float | None:
+    steps = (run.summary.get("oracle") or {}).get("min_energy_steps")
+    return None if steps is None else float(steps)
 
 
 def problems_markdown(col: Collection) -> str:

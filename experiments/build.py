@@ -76,11 +76,11 @@ for _k in range(1, 5):
                  f"(Table 3); {_CHANGE[_k <= 2]}."}
 
 FIGURE_TEXT = {  # file suffix -> (caption, the paper's figure kind in analysis.report.PAPER_FIGS)
-    "steps": ("Steps per episode over all episodes (left; a running mean once a run is long) and the first 400 "
-              "episodes magnified (right, unsmoothed): each seed thin, the median across seeds bold, the "
-              "interquartile range and the min-max range shaded", "steps"),
-    "qtarget": ("Accumulated Qtarget per episode: each seed thin, median bold, interquartile and min-max bands",
-                "qtarget"),
+    "steps": ("Steps per episode: each seed's rolling median thin, the median across seeds of those bold with "
+              "their interquartile range shaded, the min-energy path's steps dashed; the paper's reading of its "
+              "figure beside ours; below, one panel per seed (raw values as dots, rolling median, first success "
+              "dotted)", "steps"),
+    "qtarget": ("Accumulated Qtarget per episode, drawn the same way", "qtarget"),
     "paths": ("Final greedy path of every seed (red: does not reach the target) against the oracle's min-energy "
               "path", "paths"),
     "energy_gap": ("The greedy path's energy above the oracle's minimum at each evaluation, and whether it "

@@ -183,27 +183,51 @@ def test_table_carries_both_gaps_of_each_seed(analysed):
     assert f"| 0.000 ± 0.000 | {statistics.fmean(d):.3f} ± {statistics.stdev(d):.3f} |" in md
 
 
-def test_curves_show_the_median_with_interquartile_and_min_max_bands():
-    # three seeds of unequal length, read back from the drawn axes: the bold line is the median
-    # of the seeds that reached each episode, the two shaded bands the quartiles and the extremes
+def test_rolling_median_is_the_median_of_each_episodes_last_window():
+    from analysis.figures import rolling_median, rolling_window
+
+    y = np.array([1000.0, 50, 1000, 50, 50, 1000, 50])
+    # a growing window at the start, then the last 3: the median drops only once most episodes succeed
+    assert rolling_median(y, 3).tolist() == [1000.0, 525.0, 1000.0, 50.0, 50.0, 50.0, 50.0]
+    assert rolling_median(y[:2], 3).tolist() == [1000.0, 525.0]
+    assert rolling_median(y, 1).tolist() == y.tolist()
+    assert (rolling_window(300), rolling_window(12_000)) == (25, 120)
+
+
+def test_episode_figure_draws_seed_medians_under_the_band_and_the_papers_reading(tmp_path):
+    # three seeds of unequal length, read back from the drawn figure: one thin line per seed (its
+    # rolling median), the bold median across seeds only while at least half of them run, the
+    # paper's reading and ours in the text panel, and one small panel per seed
     import matplotlib.pyplot as plt
 
-    from analysis.figures import _seed_band
+    import analysis.figures as F
 
-    fig, ax = plt.subplots()
-    series = [np.array([1.0, 2, 3, 4]), np.array([3.0, 3, 3]), np.array([10.0, 0])]
-    _seed_band(ax, series, "median", "tab:blue", window=1)
-    median = ax.get_lines()[-1]
-    assert median.get_xdata().tolist() == [1, 2, 3, 4]
-    assert median.get_ydata().tolist() == [3.0, 2.0, 3.0, 4.0]  # not the means 4.67, 1.67, 3, 4
-    minmax, iqr = ax.collections  # fill_between, in drawing order
-    # numpy's linear quartiles: [1, 3, 10] -> 2 and 6.5; [0, 2, 3] -> 1 and 2.5; [3, 3]; [4]
-    want = {"iqr": ([2.0, 1.0, 3.0, 4.0], [6.5, 2.5, 3.0, 4.0]),
-            "minmax": ([1.0, 0.0, 3.0, 4.0], [10.0, 3.0, 3.0, 4.0])}
-    for name, band in (("iqr", iqr), ("minmax", minmax)):
-        vertices = band.get_paths()[0].vertices
-        lo, hi = want[name]
-        for x, y0, y1 in zip([1, 2, 3, 4], lo, hi, strict=True):
-            ys = {round(float(y), 9) for vx, y in vertices if vx == x}
-            assert {y0, y1} <= ys, (name, x, ys)
+    class R:
+        def __init__(self, seed, steps):
+            self.seed = seed
+            self.episodes = {"steps": np.array(steps, dtype=float), "success": (np.array(steps) < 100).astype(int)}
+
+    runs = [R(0, [1000.0] * 30), R(1, [1000.0] * 10 + [50.0] * 30), R(2, [50.0] * 50)]
+    saved = {}
+    real_save = F._save
+    F._save = lambda fig, path: saved.setdefault("fig", fig) and path
+    try:
+        F.fig_episode_metric(runs, "steps", "steps", tmp_path / "s.png", "t", reading="Fig. 20 says so", optimum=55.0)
+    finally:
+        F._save = real_save
+    fig = saved["fig"]
+    main, text, *panels = fig.axes
+    lines = main.get_lines()
+    seeds = [ln for ln in lines if ln.get_label().startswith("seed ")]
+    assert [ln.get_label() for ln in seeds] == ["seed 0", "seed 1", "seed 2"]
+    assert seeds[1].get_ydata().tolist() == F.rolling_median(runs[1].episodes["steps"], 25).tolist()
+    bold = next(ln for ln in lines if ln.get_label().startswith("median over seeds"))
+    assert len(bold.get_xdata()) == 40  # episodes 41-50: only seed 2 runs, under half of the 3
+    want = np.median(np.stack([F.rolling_median(r.episodes["steps"], 25)[:30] for r in runs]), axis=0)
+    assert bold.get_ydata()[:30].tolist() == want.tolist()
+    assert any(list(ln.get_ydata()) == [55.0, 55.0] for ln in lines)  # the optimum, dashed
+    words = text.texts[0].get_text()
+    assert words.startswith("Paper: Fig. 20 says so") and "Here: 3 seed(s), 30–50 episodes" in words
+    assert "a successful episode (dotted line) in 2 of 3" in words
+    assert [ax.get_title() for ax in panels] == ["seed 0", "seed 1", "seed 2"]
     plt.close(fig)
