@@ -186,6 +186,17 @@ def km_text(k: dict[str, Any]) -> str:
     return f"{num(k['median'])} {ci_text(k['lo'], k['hi'])}"
 
 
+def against_window(k: dict[str, Any]) -> str:
+    """A KM median against the paper's window, its CI included: ``comparable or later`` when the
+    median lies after the window but its CI reaches into it."""
+    lo, hi = PAPER_WINDOW
+    if lo <= k["median"] <= hi:
+        return "comparable"
+    if k["median"] > hi:
+        return "comparable or later" if k["lo"] <= hi else "later"
+    return "comparable or sooner" if k["hi"] >= lo else "sooner"
+
+
 def logrank_p(a: tuple[list[float | None], list[float]], b: tuple[list[float | None], list[float]]) -> float:
     """Two-sided log-rank p-value that two sets of censored first-success frames share one curve."""
     def prep(first: list[float | None], budgets: list[float]) -> tuple[list[float], list[bool]]:
@@ -558,7 +569,8 @@ def claims_table(N: dict[str, Any]) -> str:
 
     rows = [
         ("The agent finds the target (first success, Table 3 indicators 1–2; §4.1, §4.2)",
-         "**comparable or later than the paper, and not in every seed**",
+         f"**{against_window(pk)} than the paper on Table 3's maps"
+         + (", and not in every seed**" if pw["never"] else "**") + " (the paper gives no frames for the others)",
          f"first success within 200,000 frames: {per_exp}. Kaplan-Meier median over all seeds (runs without a "
          f"success censored at 200,000; 95 % CI): {kms}. On B + 1–4 % (the maps of Table 3, whose one run each "
          f"succeeded at {num(lo)}–{num(hi)} frames): {pr['perturbed_first']} of {pr['perturbed_runs']} runs succeed, "

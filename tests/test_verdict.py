@@ -139,6 +139,17 @@ def test_kaplan_meier_median_of_known_cases() -> None:
 
 
 @pytest.mark.stats
+def test_a_median_is_placed_against_the_papers_window_with_its_ci() -> None:
+    v = _verdict_module()
+    inf = float("inf")
+    assert v.against_window({"median": inf, "lo": 75_182.0, "hi": inf}) == "comparable or later"
+    assert v.against_window({"median": inf, "lo": 190_000.0, "hi": inf}) == "later"
+    assert v.against_window({"median": 150_000.0, "lo": 1.0, "hi": 2.0}) == "comparable"
+    assert v.against_window({"median": 18_821.0, "lo": 3_724.0, "hi": 62_397.0}) == "sooner"
+    assert v.against_window({"median": 18_821.0, "lo": 3_724.0, "hi": 120_000.0}) == "comparable or sooner"
+
+
+@pytest.mark.stats
 def test_bootstrap_is_stratified_by_experiment() -> None:
     v = _verdict_module()
     # one experiment all 0, one all 1: resampling seeds within each keeps the mean at exactly 0.5;
