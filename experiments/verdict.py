@@ -586,8 +586,12 @@ def claims_table(N: dict[str, Any]) -> str:
          f"{dp['n']}, behaviour {split_text(dpb)}. Episodes in 200,000 frames: {_range(eps)}, not the paper's "
          "thousands (an episode that fails runs to the 1000-step cap)"),
         ("\"Converges to the optimal path\" (§4.1, §4.2, Figs. 10, 16, 17)", "**not reproduced**",
-         f"min-energy optimal greedy path in {pr['optimal']} of {pr['runs']} runs; the greedy paths that reached the "
-         f"target cost {_range(reached_eg, 2)} more energy than the optimum"),
+         f"min-energy optimal greedy path in {pr['optimal']} of {pr['runs']} runs"
+         + ("" if not reached_eg else
+            f"; the one greedy path that reached the target costs {reached_eg[0]:.2f} more energy than the optimum"
+            if len(reached_eg) == 1 else
+            f"; the {len(reached_eg)} greedy paths that reached the target cost {_range(reached_eg, 2)} more energy "
+            "than the optimum")),
         ("The discounted objective the agent optimises", "**not reached either**",
          f"gap between the oracle's optimal γ = 0.9 return and the greedy path's (mean per experiment): "
          f"{_range(gaps, 3)}; the optimal discounted values themselves are only {_range(optima, 3)} at these starts"),
