@@ -36,7 +36,7 @@ def run_map(seed: int, rule: str, workdir: Path) -> dict | None:
     from hopper_rl.config import CONFIG_DIR
     from hopper_rl.env.rules import Rewards
     from hopper_rl.oracle import solve
-    from hopper_rl.train.loop import train
+    from hopper_rl.train.engine import train
     from tests.test_stress import random_terrain
 
     terrain = random_terrain(np.random.default_rng(seed))

@@ -1,8 +1,9 @@
-"""Many seeds in one process (``hydra/launcher=vectorized``): aggregate frames/s against the
-single-seed loop, back to back in one run (not a test).
+"""Many seeds in one process (``hydra/launcher=vectorized``): aggregate frames/s against a single
+run, back to back in one run (not a test).
 
-- ``single-seed loop``: ``hopper_rl.train.loop.train`` with the paper's agent (Double + Dueling +
-  PER, one rover, one update per frame) on terrain B (``+exp=terrainB``), ``--frames`` frames.
+- ``single run``: ``hopper_rl.train.engine.train`` (a group of one) with the paper's agent (Double +
+  Dueling + PER, one rover, one update per frame) on terrain B (``+exp=terrainB``), ``--frames``
+  frames. (Before the single-seed TorchRL loop was deleted this row was that loop's.)
 - ``vectorised K``: ``hopper_rl.train.engine.train_group`` with K agents of the same config
   (seeds 0..K-1), ``--frames`` frames each; aggregate frames/s = K x frames / the group's loop time.
 - ``protocol``: the paper protocol's 70 jobs (the 7 ``conf/exp`` experiments x 10 seeds: one group,
@@ -56,7 +57,7 @@ def uptime() -> str:
 
 
 def single_seed(frames: int, work: Path) -> dict:
-    from hopper_rl.train.loop import train
+    from hopper_rl.train.engine import train
 
     cfg = compose_cfg("+exp=terrainB", "seed=0", f"collector.total_frames={frames}")
     c = time.process_time()
@@ -119,7 +120,7 @@ def main() -> None:
     load_before = uptime()
     rows, work = {}, Path(tempfile.mkdtemp(prefix="bench_vectorized_"))
     single = single_seed(args.frames, work)
-    print(f"single-seed loop: {single}", flush=True)
+    print(f"single run: {single}", flush=True)
     ks = [int(k) for k in args.ks.split(",")]
     for k in ks:
         rows[k] = vectorised(["terrainB"], range(k), args.frames, work / f"k{k}")
@@ -142,7 +143,7 @@ def main() -> None:
         "Paper agent (Double + Dueling + PER, Table 2), terrain B, one rover per agent, one update per frame.", "",
         "| run | agents | aggregate frames/s (wall) | x single-seed | aggregate frames/s (CPU time) | x single-seed |",
         "|---|---:|---:|---:|---:|---:|",
-        f"| single-seed loop (`hopper_rl.train.loop`) | 1 | {single['fps']:,.0f} | 1.0 | "
+        f"| single run (`hopper_rl.train.engine.train`) | 1 | {single['fps']:,.0f} | 1.0 | "
         f"{single['cpu_fps']:,.0f} | 1.0 |",
     ]
     for k in ks:

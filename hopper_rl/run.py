@@ -94,30 +94,14 @@ def main(cfg: DictConfig) -> dict | None:
         inputs = prepare(cfg)
         import torch
 
-        from hopper_rl.train.engine import GroupInterrupted, train_one, unsupported
-        from hopper_rl.train.loop import TrainingInterrupted, train
+        from hopper_rl.train.engine import TrainingInterrupted, train
         from hopper_rl.train.report import format_summary
 
         torch.set_num_threads(int(cfg.threads))
         try:
-            # The engine (hopper_rl.train.engine, a group of one here) runs every config it
-            # supports; the few it does not run yet go to the single-seed TorchRL loop, and the
-            # user is told so (the two are not bit-identical: different random streams).
-            # (said once training has ended, so that bad input stays one error line)
-            missing = unsupported(cfg, agents=1)
-            notice = (f"engine: {', '.join(missing)} not in the engine yet: trained with the single-seed "
-                      f"loop (hopper_rl.train.loop)") if missing else None
-            try:
-                summary = (train if missing else train_one)(cfg, run_dir, run_name, inputs)
-            except HopperError:
-                raise
-            except BaseException:  # interrupted: the notice still belongs to the run
-                if notice:
-                    print(notice, file=sys.stderr)
-                raise
-            if notice:
-                print(notice, file=sys.stderr)
-        except (TrainingInterrupted, GroupInterrupted) as exc:
+            # the one training engine (hopper_rl.train.engine): a run is a group of one
+            summary = train(cfg, run_dir, run_name, inputs)
+        except TrainingInterrupted as exc:
             where = f"hydra.sweep.dir={hc.sweep.dir}" if multirun else f"hydra.run.dir={run_dir}"
             print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true",
                   file=sys.stderr)

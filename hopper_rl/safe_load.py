@@ -4,8 +4,8 @@ A checkpoint comes from outside the process (``checkpoint=PATH``, ``agent.init=P
 directory ``resume=true`` finds), and the full unpickler may call any importable function on load
 (a ``__reduce__`` returning ``os.system``), before a single key could be checked. ``weights_only``
 rebuilds tensors and plain containers only (dict, list, tuple, str, int, float, bool, None), so
-every checkpoint this project writes holds only those (:mod:`hopper_rl.train.checkpoint` converts
-the replay memory's TensorDict and segment trees, :mod:`hopper_rl.train.state` its dataclasses).
+every checkpoint this project writes holds only those (the engine's resume state is tensors,
+numbers, strings and lists: :meth:`hopper_rl.train.engine._GroupRun.agent_state`).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ from torch import nn
 from torchrl.data import Categorical
 
 from hopper_rl.agents import TargetValues, make_actor, make_loss, make_qnet, make_replay
-from hopper_rl.train.loop import train
+from hopper_rl.train.engine import train
 
 SPEC = Categorical(4, shape=(), dtype=torch.int64)
 
@@ -210,163 +210,21 @@ def test_plain_dqn_loss_target_follows_hard_update_and_checkpoint_loads():
     assert all(torch.equal(a, b) for a, b in zip(loss.nets.target.state_dict().values(), saved.values(), strict=True))
 
 
-def _run(*overrides: str):
-    """A loop Run on the tiny map (no files written: it never enters run_loop)."""
-    from hopper_rl.train.build import build
-    from hopper_rl.train.inputs import prepare
-    from hopper_rl.train.interrupt import StopOnSignal
-    from hopper_rl.train.loop import Run, Settings
-    from hopper_rl.train.state import RunState
-
-    cfg = compose_cfg("agent=double_dueling", "replay=prioritized", *TINY, "agent.learning_starts=0", *overrides)
-    inputs = prepare(cfg)
-    torch.manual_seed(0)
-    parts = build(cfg, inputs)
-    s = Settings.of(cfg)
-    return Run(cfg, s, Path("/nonexistent"), "test", inputs, parts,
-               RunState(1, inputs.terrain.start, s.eval_every, s.ckpt_every), StopOnSignal())
-
-
-def _fill(run, n: int) -> TensorDict:
-    """n hand-made transitions (states i mod cells, actions i mod 4) from the environment's own tables."""
-    env = run.parts.env
-    s = torch.arange(n) % env.observations.shape[0]
-    a = torch.arange(n) % 4
-    nxt, r, term = env.transition(s, a)
-    obs = env.observations
-    batch = TensorDict({"observation": obs[s], "action": a, "cell": env.cells[s],
-                        "next": {"observation": obs[nxt], "reward": r.unsqueeze(-1), "terminated": term.unsqueeze(-1),
-                                 "done": term.unsqueeze(-1)}}, batch_size=[n])
-    run.parts.buffer.extend(batch.select(*run.parts.keys))
-    return batch
-
-
-def test_one_learning_step_sets_priorities_to_abs_td_error_plus_eps_to_alpha():
-    from hopper_rl.train import loop
-
-    run = _run("agent.batch_size=8", "agent.target_update_interval=1000")
-    parts, rcfg = run.parts, run.cfg.replay
-    batch = _fill(run, 12)
-    batch["next", "terminated"][0] = True  # one terminal row, hand-set: no bootstrap for it
-    parts.buffer.storage.set(0, batch[0].select(*parts.keys))
-    qnet, target = copy.deepcopy(parts.qnet), copy.deepcopy(parts.loss.nets.target)
-    with torch.no_grad():  # independently: y = r + γ (1 - term) Q_target(s', argmax_a Q(s', a)) (Double DQN)
-        q_sa = qnet(batch["observation"]).gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1)
-        a_star = qnet(batch["next", "observation"]).argmax(-1, keepdim=True)
-        best = target(batch["next", "observation"]).gather(-1, a_star).squeeze(-1)
-        y = batch["next", "reward"].squeeze(-1) + 0.9 * (~batch["next", "terminated"].squeeze(-1)).float() * best
-    expected = ((q_sa - y).abs() + float(rcfg.eps)) ** float(rcfg.alpha)
-    sampled = []
-    real_sample = parts.buffer.sample
-    parts.buffer.sample = lambda: sampled.append(real_sample()) or sampled[-1]
-    tree = lambda: parts.buffer.sampler.state_dict()["_sum_tree"]  # noqa: E731
-    before = torch.tensor([tree()[i] for i in range(12)])
-    loop.learn(run)
-    assert run.state.progress.updates == 1 and len(sampled) == 1
-    idx = sampled[0]["index"].unique().tolist()
-    after = torch.tensor([tree()[i] for i in range(12)])
-    for i in range(12):
-        if i in idx:
-            assert after[i].item() == pytest.approx(expected[i].item(), rel=1e-5), i
-        else:
-            assert after[i] == before[i], i  # not sampled: not touched
-    assert 0 < len(idx) < 12 and not torch.allclose(after[idx], before[idx])
-
-
-@pytest.mark.parametrize("anneal", [None, 400])
-def test_beta_is_annealed_from_start_to_end_over_the_run(anneal):
-    from hopper_rl.train import loop
-
-    run = _run("collector.total_frames=1000", f"replay.beta_anneal_frames={'null' if anneal is None else anneal}")
-    _fill(run, 40)
-    beta, end = float(run.cfg.replay.beta), float(run.cfg.replay.beta_end)
-    horizon = anneal or 1000
-    for frames, want in [(0, beta), (horizon // 2, (beta + end) / 2), (horizon, end), (1000, end)]:
-        run.state.progress.frames = frames
-        loop.learn(run)
-        assert run.parts.buffer.sampler.beta == pytest.approx(want, abs=1e-12), frames
-    assert beta < end
-
-
-def test_target_equals_online_exactly_at_calls_k_2k_and_differs_between():
-    from hopper_rl.train import loop
-
-    k = 3
-    run = _run(f"agent.target_update_interval={k}", "agent.batch_size=8")
-    _fill(run, 40)
-    parts = run.parts
-    online = lambda: list(parts.qnet.parameters())  # noqa: E731
-    targets = {"loss params": lambda: list(parts.loss.target_value_network_params.values(True, True)),
-               "plain target net": lambda: list(parts.loss.nets.target.parameters()),
-               "Qtarget scorer": lambda: list(parts.target_values.target.parameters())}
-    for call in range(1, 3 * k + 2):
-        loop.learn(run)
-        for name, params in targets.items():
-            same = all(torch.equal(p, q) for p, q in zip(online(), params(), strict=True))
-            assert same == (call % k == 0), (name, call)
-
-
 def test_training_core_reads_no_private_attribute_of_another_object():
     # TorchRL's private attributes (a collector's _carrier, a replay buffer's _sampler/_writer/_rng)
-    # change without notice between releases; the training core uses public state_dicts instead.
+    # change without notice between releases; the training core uses public state_dicts instead
+    # (a subclass overriding an interface hook, e.g. a Sampler's _empty, may call super()'s).
     import re
 
     import hopper_rl
 
     root = Path(hopper_rl.__file__).parent
-    own = [root / "train" / n for n in ("build.py", "loop.py", "state.py", "sinks.py", "checkpoint.py",
+    own = [root / "train" / n for n in ("engine.py", "sinks.py", "checkpoint.py", "stopping.py", "interrupt.py",
                                         "metrics.py", "evaluation.py", "inputs.py", "report.py")]
-    own += [root / "agents" / n for n in ("loss.py", "learning.py", "networks.py", "replay.py", "__init__.py")]
-    private = re.compile(r"(?<![\w.])(?!self\b|cls\b)[A-Za-z_]\w*(?:\(\))?(?:\.\w+)*\._[a-z]\w*")
+    own += [root / "agents" / n for n in ("loss.py", "learning.py", "networks.py", "replay.py", "__init__.py",
+                                          "group.py", "batched.py", "segment_sampler.py")]
+    private = re.compile(r"(?<![\w.])(?!self\b|cls\b|super\b)[A-Za-z_]\w*(?:\(\))?(?:\.\w+)*\._[a-z]\w*")
     hits = [f"{path.name}:{i}: {m.group(0)}" for path in own
             for i, line in enumerate(path.read_text().splitlines(), 1)
             for m in private.finditer(line.split("#")[0])]
     assert hits == []
-
-
-@pytest.mark.parametrize("stored,updates", [(7, 0), (8, 2)])
-def test_learning_starts_once_the_buffer_holds_learning_starts_transitions(stored, updates):
-    from hopper_rl.train import loop
-
-    # learning_starts=0 is raised to the batch size (8): 7 stored transitions are too few, 8 are enough
-    run = _run("agent.batch_size=8", "agent.updates_per_batch=2")
-    assert run.settings.learning_starts == 8
-    _fill(run, stored)
-    loop.learn(run)
-    assert run.state.progress.updates == updates
-
-
-def test_learn_sums_the_losses_of_its_steps():
-    from hopper_rl.train import loop
-
-    run = _run("agent.batch_size=8", "agent.updates_per_batch=3")
-    _fill(run, 40)
-    seen = []
-    run.parts.loss.register_forward_hook(lambda mod, args, out: seen.append(float(out["loss"].detach())))
-    loop.learn(run)
-    loop.learn(run)
-    assert len(seen) == 6 and len(set(seen)) > 1
-    assert run.state.progress.loss_sum == sum(seen)
-
-
-@pytest.mark.parametrize("dedup", [True, False])
-def test_learn_weights_duplicate_cell_actions_of_each_minibatch(dedup):
-    from hopper_rl.train import loop
-
-    # uniform replay: the only sample weight is the duplicates' 1 / copies of (cell, action)
-    run = _run("replay=uniform", "agent.batch_size=16", "agent.updates_per_batch=2",
-               f"agent.dedup_weights={str(dedup).lower()}")
-    assert run.settings.dedup is dedup
-    _fill(run, 16)  # 16 distinct (cell, action), 16 draws with replacement: duplicates
-    seen = []
-    run.parts.loss.register_forward_pre_hook(lambda mod, args: seen.append(args[0].clone()))
-    loop.learn(run)
-    assert len(seen) == 2
-    for sample in seen:
-        if not dedup:
-            assert "priority_weight" not in sample.keys()
-            continue
-        pairs = [(tuple(c), a) for c, a in zip(sample["cell"].tolist(), sample["action"].tolist(), strict=True)]
-        want = torch.tensor([1.0 / pairs.count(p) for p in pairs])
-        assert torch.equal(sample["priority_weight"], want)
-        assert want.min() < 1.0

@@ -20,7 +20,7 @@ from analysis.report import report
 from analysis.table import PAPER_TABLE3, fmt_stats, stats
 from hopper_rl.record.colours import level_colours
 from hopper_rl.terrain import make_terrain
-from hopper_rl.train.loop import train
+from hopper_rl.train.engine import train
 
 # agent=fast cut down for a test: reaches the tiny map's optimum in a few seconds
 FAST_TINY = ["agent=fast", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000"]

@@ -22,7 +22,7 @@ import torch
 from conftest import run_module
 from helpers import TINY, compose_cfg
 
-import hopper_rl.train.loop as loop
+import hopper_rl.train.engine as engine
 from hopper_rl.agents import make_qnet
 from hopper_rl.agents.networks import QTable
 from hopper_rl.agents.planner import load_planner
@@ -30,9 +30,8 @@ from hopper_rl.agents.warm_start import warm_start
 from hopper_rl.errors import HopperError
 from hopper_rl.evaluate import evaluate
 from hopper_rl.train.checkpoint import load_checkpoint
-from hopper_rl.train.engine import Job, job_status, train_group
+from hopper_rl.train.engine import Job, job_status, train, train_group
 from hopper_rl.train.inputs import prepare
-from hopper_rl.train.loop import train
 
 REFUSED = "not a loadable checkpoint: not data-only"
 FAST = ["agent=fast", *TINY, "collector.total_frames=3000", "eval.every_frames=400"]
@@ -212,14 +211,14 @@ def test_vectorized_launcher_resume_refuses_it(source, tmp_path):
 def test_a_resumable_checkpoint_is_data_and_resumes_exactly(tmp_path, monkeypatch):
     reference = train(compose_cfg(*RESUMABLE), tmp_path / "reference")
     saved: list[bytes] = []
-    real_save = loop.atomic_save
+    real_save = engine.atomic_save
 
     def save(obj: dict, path: Path) -> None:
         real_save(obj, path)
         if obj["status"] == "periodic" and not saved:
             saved.append(path.read_bytes())
 
-    monkeypatch.setattr(loop, "atomic_save", save)
+    monkeypatch.setattr(engine, "atomic_save", save)
     run = tmp_path / "run"
     train(compose_cfg(*RESUMABLE), run)
     monkeypatch.undo()

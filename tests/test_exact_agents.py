@@ -23,7 +23,17 @@ from tensordict import TensorDict
 from torchrl.data import Categorical
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 
-from hopper_rl.agents import TargetValues, anneal_beta, is_prioritized, make_actor, make_loss, make_qnet, make_replay
+from hopper_rl.agents import (
+    TargetValues,
+    anneal_beta,
+    is_prioritized,
+    learning_reward_postproc,
+    make_actor,
+    make_loss,
+    make_qnet,
+    make_replay,
+    weight_duplicates,
+)
 from hopper_rl.agents.networks import QTable
 from hopper_rl.agents.replay import replay_keys
 from hopper_rl.env.hopper_env import HopperEnv
@@ -31,7 +41,6 @@ from hopper_rl.env.rules import Rewards
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
-from hopper_rl.train.loop import learning_reward_postproc, weight_duplicates
 from hopper_rl.train.metrics import Convergence, EpisodeTracker
 
 SPEC = Categorical(4, shape=(), dtype=torch.int64)

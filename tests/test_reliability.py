@@ -27,12 +27,12 @@ import torch
 from conftest import ROOT, run_module
 from helpers import DATA, TINY, compose_cfg
 
-import hopper_rl.train.loop as loop
+import hopper_rl.train.engine as engine
 from hopper_rl.errors import HopperError
 from hopper_rl.evaluate import evaluate
 from hopper_rl.train.checkpoint import load_checkpoint
+from hopper_rl.train.engine import TrainingInterrupted, train
 from hopper_rl.train.inputs import prepare
-from hopper_rl.train.loop import TrainingInterrupted, train
 
 RERUN_CLI = Path(sys.executable).with_name("rerun")
 TIMING = ("wall_seconds", "frames_per_second")
@@ -70,7 +70,7 @@ class SignalAtEvaluation:
 
     def __init__(self, monkeypatch: pytest.MonkeyPatch, at: int, signums: tuple[int, ...] = (signal.SIGINT,)):
         self.at, self.signums, self.calls = at, signums, 0
-        real = loop.greedy_rollout
+        real = engine.greedy_rollout
 
         def rollout(*args: object, **kwargs: object) -> object:
             self.calls += 1
@@ -79,7 +79,7 @@ class SignalAtEvaluation:
                     os.kill(os.getpid(), signum)
             return real(*args, **kwargs)
 
-        monkeypatch.setattr(loop, "greedy_rollout", rollout)
+        monkeypatch.setattr(engine, "greedy_rollout", rollout)
 
     def reset(self) -> None:
         self.calls = 0
@@ -414,7 +414,7 @@ def test_interrupt_and_resume_equals_uninterrupted(tmp_path, monkeypatch, case):
         ckpt = load_checkpoint(run / "checkpoint.pt")
         assert ckpt["status"] == "interrupted" and ckpt["signal"] == signal.Signals(signums[0]).name
         assert not (run / "summary.json").exists()  # nothing that looks like a finished result
-        assert len(csv_rows(run / "episodes.csv")) == ckpt["episodes"] == ckpt["resume"]["tracker"]["episodes"]
+        assert len(csv_rows(run / "episodes.csv")) == ckpt["episodes"] == ckpt["resume"]["csv_rows"]["episodes"]
         hook.reset()
         if k + 1 < interruptions:
             with pytest.raises(TrainingInterrupted) as stopped:
@@ -447,14 +447,14 @@ def test_resume_after_hard_kill_uses_the_last_periodic_checkpoint(tmp_path, monk
     reference = train(compose_cfg(*args), tmp_path / "reference")
     run = tmp_path / "run"
     saved: list[bytes] = []
-    real_save = loop.atomic_save
+    real_save = engine.atomic_save
 
     def save(obj: dict, path: Path) -> None:
         real_save(obj, path)
         if obj["status"] == "periodic" and obj["frames"] == 60:
             saved.append(path.read_bytes())
 
-    monkeypatch.setattr(loop, "atomic_save", save)
+    monkeypatch.setattr(engine, "atomic_save", save)
     hook = SignalAtEvaluation(monkeypatch, at=2)  # evaluations at 40, 80, 120: stops at frame 80
     with pytest.raises(TrainingInterrupted):
         train(compose_cfg(*args), run)
@@ -464,7 +464,7 @@ def test_resume_after_hard_kill_uses_the_last_periodic_checkpoint(tmp_path, monk
     (run / "checkpoint.pt").write_bytes(saved[0])
     ckpt = load_checkpoint(run / "checkpoint.pt")
     assert ckpt["status"] == "periodic" and ckpt["episodes"] < rows_at_kill  # rows the checkpoint never saw
-    assert len(ckpt["resume"]["evals"]) < len(csv_rows(run / "evals.csv"))
+    assert ckpt["resume"]["csv_rows"]["evals"] < len(csv_rows(run / "evals.csv"))
     resumed = train(compose_cfg(*args, "resume=true"), run)
     assert comparable(resumed) == comparable(reference)
     assert csv_rows(run / "episodes.csv") == csv_rows(tmp_path / "reference" / "episodes.csv")
@@ -605,8 +605,8 @@ def test_cli_interrupt_then_resume(tmp_path, signum):
     ckpt = load_checkpoint(run_dir / "checkpoint.pt")
     assert ckpt["status"] == "interrupted" and 0 < ckpt["frames"] < CLI_TOTAL
     assert not (run_dir / "summary.json").exists()
-    assert _rows(run_dir / "episodes.csv") == ckpt["episodes"] and _rows(run_dir / "evals.csv") == len(
-        ckpt["resume"]["evals"])
+    assert _rows(run_dir / "episodes.csv") == ckpt["episodes"] == ckpt["resume"]["csv_rows"]["episodes"]
+    assert _rows(run_dir / "evals.csv") == ckpt["resume"]["csv_rows"]["evals"]
     verify_rrd(run_dir / "recording.rrd")
 
     r = run_module("hopper_rl.run", *CLI_RUN, f"hydra.run.dir={run_dir}", "resume=true", "progress=false")

@@ -224,7 +224,7 @@ def test_evaluate_scores_a_trained_greedy_policy_under_slip(tmp_path):
 
     from hopper_rl.evaluate import evaluate
     from hopper_rl.terrain import make_terrain
-    from hopper_rl.train.loop import train
+    from hopper_rl.train.engine import train
 
     small = ["collector.total_frames=120", "agent.learning_starts=40", "eval.every_frames=40"]
     train(compose_cfg("agent=dqn", "replay=uniform", *TINY, *small, "env.slip=0.3"), tmp_path)

@@ -179,7 +179,7 @@ def _store_random_transitions(ln: Learners, rovers: Rovers, n: int, gen: torch.G
         action = torch.randint(0, 4, (k,), generator=gen)
         nxt = rovers.next_state[state, action]
         reward, term = rovers.reward[state, action], rovers.terminal[state, action]
-        slot, _, _ = ln.store(state * 4 + action, action)
+        slot, _, _, _ = ln.store((state * 4 + action)[:, None], action[:, None])
     return nxt, reward, term, slot
 
 
@@ -283,7 +283,7 @@ def test_an_agents_parameters_do_not_depend_on_another_agents_data(tmp_path):
         for _ in range(200):
             state = torch.stack([torch.randint(0, 36, (1,), generator=g) for g in gens]).squeeze(1) + rovers.offset
             action = torch.stack([torch.randint(0, 4, (1,), generator=g) for g in gens]).squeeze(1)
-            ln.store(state * 4 + action, action)
+            ln.store((state * 4 + action)[:, None], action[:, None])
         draws = torch.Generator().manual_seed(0)
         for _ in range(10):
             ln.learn(torch.rand(3, ln.batch_size, generator=draws), None)
@@ -327,12 +327,14 @@ def test_a_stored_frame_is_the_torchrl_environments_transition(tmp_path, slip):
     gen = torch.Generator().manual_seed(4)
     slipped = 0
     for _ in range(40):
-        chosen = torch.randint(0, 4, (2,), generator=gen)
+        chosen = torch.randint(0, 4, (2, 1), generator=gen)  # [K agents, N = 1 rover]
         before = rovers.state.clone()
-        nxt, reward, term, _, _, moves = rovers.step(chosen, torch.rand(2, 2, generator=gen))
+        nxt, reward, term, _, _, moves = rovers.step(chosen, torch.rand(2, 1, 2, generator=gen))
         executed = moves - before * 4
         slipped += int((executed != chosen).sum())
-        slot, next_obs, discount = ln.store(moves, chosen)
+        slot, _, next_obs, discount = ln.store(moves, chosen)
+        before, chosen, executed, nxt, term = before[:, 0], chosen[:, 0], executed[:, 0], nxt[:, 0], term[:, 0]
+        next_obs, discount = next_obs[:, 0], discount[:, 0]
         row = ln.fields.view(ln.replay.storage.data[:, slot])
         for k, env in enumerate(envs):
             local = before[k: k + 1] - rovers.offset[k]
@@ -348,7 +350,7 @@ def test_a_stored_frame_is_the_torchrl_environments_transition(tmp_path, slip):
             gamma = 0.0 if bool(out["terminated"]) else 0.9
             assert float(row["discount"][k]) == float(discount[k]) == pytest.approx(gamma)
             assert bool(term[k]) == bool(out["terminated"])
-        rovers.state = torch.where(term, rovers.start, nxt)
+        rovers.state = torch.where(term, rovers.start[:, 0], nxt)[:, None]
     assert (slipped > 0) == (slip > 0)  # with slip, executed moves did differ from the chosen ones
 
 
@@ -499,11 +501,12 @@ def test_cli_bad_jobs_fail_alone_with_one_line_and_exit_2(tmp_path):
     assert (d / "0" / "summary.json").exists() and not (d / "1" / "summary.json").exists()
     assert r.stderr.strip().splitlines()[-1].startswith("error: 1 sweep job(s) failed")
     # a setting the engine does not run: every job of the group fails with one line naming it
-    u = run_module("hopper_rl.run", "-m", *TINY, "seed=0,1", "env.num_envs=4", "hydra/launcher=vectorized",
-                   "progress=false", "record.mode=serve", f"hydra.sweep.dir={tmp_path / 'fast'}")
+    u = run_module("hopper_rl.run", "-m", *TINY, "seed=0,1", "replay.torchrl.sampler.alpha=0.1",
+                   "hydra/launcher=vectorized", "progress=false", "record.mode=serve",
+                   f"hydra.sweep.dir={tmp_path / 'fast'}")
     assert u.returncode == 2 and "Traceback" not in u.stderr, u.stderr[-3000:]
     error = json.loads((tmp_path / "fast" / "0" / "failed.json").read_text())["error"]
-    assert "does not support env.num_envs=4" in error and "record.mode=serve" in error
+    assert "replay.torchrl set by hand" in error and "does not support record.mode=serve" in error
     assert np.array([(tmp_path / "fast" / str(i) / "failed.json").exists() for i in range(2)]).all()
 
 
@@ -519,15 +522,17 @@ def test_the_launcher_plugin_is_found_outside_the_source_checkout(tmp_path):
     assert "VectorizedLauncher" in r.stdout
 
 
-@pytest.mark.parametrize("override", ["record.mode=spawn", "env.num_envs=2",
-                                      "agent=fast", "eval.stop_rule=fixed_point", "eval.max_steps=0",
-                                      "replay.torchrl.sampler.alpha=0.1", "replay.samplers.independent=x.Y"])
+@pytest.mark.parametrize("override", ["record.mode=spawn", "replay.torchrl.sampler.alpha=0.1",
+                                      "replay.samplers.independent=x.Y"])
 def test_settings_the_engine_does_not_run_are_refused_not_ignored(override):
     from hopper_rl.errors import HopperError
     from hopper_rl.train.engine import check_supported
 
     check_supported(compose_cfg("record.mode=save"))  # the paper's agent, recorded, runs
-    for fine in (("replay=uniform", "agent.lr=0.01"), ("agent=dqn", "replay.alpha=0.3", "agent.optimizer=adam")):
+    for fine in (("replay=uniform", "agent.lr=0.01"), ("agent=dqn", "replay.alpha=0.3", "agent.optimizer=adam"),
+                 ("agent=fast",), ("env.num_envs=2", "collector.steps_per_batch=3"),
+                 ("eval.stop_rule=fixed_point", "eval.value_tol=0.01", "eval.max_steps=0"),
+                 ("eval.stop_when_stable=3",)):
         check_supported(compose_cfg(*fine))  # the keys the TorchRL nodes derive from may change
     with pytest.raises(HopperError, match="hydra/launcher=vectorized does not support"):
         check_supported(compose_cfg(override))

@@ -16,9 +16,8 @@ from torchrl.data import LazyTensorStorage
 
 from hopper_rl.agents.segment_sampler import BatchedSegmentSampler, SegmentPrioritizedSampler
 from hopper_rl.env import make_env
-from hopper_rl.train.engine import Job, Rovers, check_supported, train_group
+from hopper_rl.train.engine import Job, Rovers, check_supported, train, train_group
 from hopper_rl.train.inputs import prepare
-from hopper_rl.train.loop import train
 
 Z = 5.0  # standard errors of a binomial frequency
 

@@ -21,10 +21,9 @@ from hopper_rl.env.rules import Rewards
 from hopper_rl.errors import HopperError
 from hopper_rl.oracle import solve
 from hopper_rl.terrain import Terrain
-from hopper_rl.train.engine import Job, train_group
+from hopper_rl.train.engine import Job, train, train_group
 from hopper_rl.train.evaluation import gaps, greedy_q_table, greedy_rollout
 from hopper_rl.train.inputs import prepare
-from hopper_rl.train.loop import train
 
 UP, DOWN, LEFT, RIGHT = range(4)
 # Two routes from (0, 0) to the goal (2, 0): over the bump (hop -0.1, roll -0.05: 2 steps, energy

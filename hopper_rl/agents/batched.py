@@ -94,8 +94,13 @@ class BatchedPrioritizedSampler(Sampler):
         self.block_sum.scatter_(1, blk, rows.sum(-1))
         self.block_min.scatter_(1, blk, written.amin(-1))
 
-    def extend(self, index: int) -> None:
-        """A new transition at slot ``index`` of every agent's memory: the default priority."""
+    def extend(self, index: int | torch.Tensor) -> None:
+        """A new transition at slot ``index`` of every agent's memory (or at each of the slots
+        ``index [n]``): the default priority."""
+        if isinstance(index, torch.Tensor):
+            self.priority[:, index] = (self.default_priority + self.eps).pow(self.alpha)[:, None]
+            self._refresh(index.expand(self.num_agents, -1))
+            return
         self.priority[:, index] = (self.default_priority + self.eps).pow(self.alpha)
         b = index // self.block
         rows = self.priority[:, b * self.block: (b + 1) * self.block]

@@ -44,11 +44,12 @@ from torchrl.modules.models import DuelingMlpDQNet
 from torchrl.objectives import DQNLoss, HardUpdate
 from torchrl.objectives.utils import distance_loss
 
-from hopper_rl.agents.networks import ACTIVATIONS, PaperDuelingMlpDQNet
+from hopper_rl.agents.networks import ACTIVATIONS, PaperDuelingMlpDQNet, QTable
+from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
 
 __all__ = ["BatchedUniformSampler", "GroupDQNLoss", "GroupHardUpdate", "GroupReplayBuffer", "StackedQNet",
-           "StackedStorage", "TransitionFields"]
+           "StackedQTable", "StackedStorage", "TransitionFields", "stack_qnets"]
 
 
 def _linears(net: nn.Module) -> list[tuple[str, nn.Linear]]:
@@ -185,6 +186,57 @@ class StackedQNet(nn.Module):
         return torch.cat(pieces)
 
 
+class StackedQTable(nn.Module):
+    """K Q tables (:class:`~hopper_rl.agents.networks.QTable`, read by the ``index`` observation) as
+    one flat parameter ``[K * cells * 4]``: ``x [K, B, 1] -> Q [K, B, 4]`` by one gather.
+
+    Agents on maps of different sizes share the largest map's row count; agent k only ever reads
+    (and, through autograd's gather backward, writes) its own map's rows. :meth:`state_dict_of` and
+    :meth:`flat_from` convert to and from the single table's ``state_dict`` (``{"q": [cells_k, 4]}``),
+    so a job's checkpoint loads into ``make_qnet``."""
+
+    def __init__(self, tables: list[QTable]) -> None:
+        super().__init__()
+        if not tables:
+            raise HopperError("a group needs at least one agent")
+        self.num_agents = len(tables)
+        self.cells = [int(t.q.shape[0]) for t in tables]
+        self.rows = max(self.cells)
+        with torch.no_grad():
+            flat = torch.zeros(self.num_agents, self.rows, NUM_ACTIONS)
+            for k, t in enumerate(tables):
+                flat[k, : self.cells[k]] = t.q
+        self.flat = nn.Parameter(flat.reshape(-1))
+
+    def table(self, flat: torch.Tensor | None = None) -> torch.Tensor:
+        return (self.flat if flat is None else flat).view(self.num_agents, self.rows, NUM_ACTIONS)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        flat = self.flat if torch.is_grad_enabled() else self.flat.detach()
+        index = x.squeeze(-1).long()
+        return self.table(flat).gather(1, index.unsqueeze(-1).expand(*index.shape, NUM_ACTIONS))
+
+    def state_dict_of(self, k: int, flat: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        return {"q": self.table((self.flat if flat is None else flat).detach())[k, : self.cells[k]].clone()}
+
+    def flat_from(self, states: list[dict[str, torch.Tensor]]) -> torch.Tensor:
+        if len(states) != self.num_agents:
+            raise ValueError(f"{len(states)} agent states for {self.num_agents} agents")
+        out = torch.zeros(self.num_agents, self.rows, NUM_ACTIONS)
+        for k, s in enumerate(states):
+            out[k, : self.cells[k]] = s["q"]
+        return out.reshape(-1)
+
+
+def stack_qnets(nets: list[nn.Module], activation: str) -> StackedQNet | StackedQTable:
+    """The K agents' networks (``make_qnet``'s) as one stacked module: Q tables or networks."""
+    if all(isinstance(n, QTable) for n in nets):
+        return StackedQTable(nets)
+    if any(isinstance(n, QTable) for n in nets):
+        raise HopperError("the agents of one group are all Q tables or all Q networks")
+    return StackedQNet(nets, activation)
+
+
 class GroupDQNLoss(DQNLoss):
     """TorchRL's ``DQNLoss`` for K agents: ``[K, B]`` batches, per-agent reduction, summed.
 
@@ -278,26 +330,37 @@ class GroupHardUpdate(HardUpdate):
 
 class TransitionFields:
     """The layout of a stored transition: one row of ``2 * obs_dim + 3`` floats (observation,
-    action, reward, next observation, discount ``γ (1 - terminated)``). A minibatch for all K agents
-    is then one gather (a tensor per field would cost a gather each), and since a move's row depends
-    only on the cell and the action, the engine builds every row once and stores one per frame."""
+    action, reward, next observation, discount ``γ (1 - terminated)``), and with ``with_move`` one
+    more, the move's index ``cell * 4 + action`` on its map (``agent.dedup_weights`` counts copies
+    of a move in a minibatch by it). A minibatch for all K agents is then one gather (a tensor per
+    field would cost a gather each), and since a move's row depends only on the cell and the
+    action, the engine builds every row once and stores one per rover and frame."""
 
-    def __init__(self, obs_dim: int) -> None:
+    def __init__(self, obs_dim: int, with_move: bool = False) -> None:
         self.obs_dim = d = int(obs_dim)
-        self.width = 2 * d + 3
+        self.with_move = bool(with_move)
+        self.width = 2 * d + 3 + int(self.with_move)
         self.action_column, self.next_obs_columns = d, slice(d + 2, 2 * d + 2)
+        self.reward_column, self.discount_column = d + 1, 2 * d + 2
 
     def rows(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor, next_obs: torch.Tensor,
-             discount: torch.Tensor) -> torch.Tensor:
+             discount: torch.Tensor, move: torch.Tensor | None = None) -> torch.Tensor:
         """Transitions as rows ``[n, width]``: ``obs``/``next_obs`` ``[n, D]``, the rest ``[n]``."""
         columns = [obs, action[:, None], reward[:, None], next_obs, discount[:, None]]
+        if self.with_move:
+            if move is None:
+                raise ValueError("these rows carry the move's index: pass move")
+            columns.append(move[:, None])
         return torch.cat([c.to(torch.float32) for c in columns], 1)
 
     def view(self, rows: torch.Tensor) -> dict[str, torch.Tensor]:
-        """The fields of rows ``[..., width]`` (views; ``action`` as long)."""
+        """The fields of rows ``[..., width]`` (views; ``action`` and ``move`` as long)."""
         d = self.obs_dim
-        return {"obs": rows[..., :d], "action": rows[..., d].long(), "reward": rows[..., d + 1],
-                "next_obs": rows[..., self.next_obs_columns], "discount": rows[..., -1]}
+        out = {"obs": rows[..., :d], "action": rows[..., d].long(), "reward": rows[..., d + 1],
+               "next_obs": rows[..., self.next_obs_columns], "discount": rows[..., self.discount_column]}
+        if self.with_move:
+            out["move"] = rows[..., self.discount_column + 1].long()
+        return out
 
 
 class StackedStorage(Storage):
@@ -313,9 +376,10 @@ class StackedStorage(Storage):
         self.data = torch.zeros(int(num_agents), int(capacity), int(width))
         self.size = 0
 
-    def set(self, cursor: int, data: torch.Tensor, *, set_cursor: bool = True) -> None:
+    def set(self, cursor: int | torch.Tensor, data: torch.Tensor, *, set_cursor: bool = True) -> None:
+        """One slot (``cursor`` an int, ``data [K, width]``) or several (``cursor [n]``, ``data [K, n, width]``)."""
         self.data[:, cursor] = data
-        self.size = max(self.size, int(cursor) + 1)
+        self.size = max(self.size, int(cursor if isinstance(cursor, int) else cursor.max()) + 1)
 
     def get(self, index: torch.Tensor) -> torch.Tensor:
         return self.data.gather(1, index.unsqueeze(-1).expand(-1, -1, self.data.shape[-1]))
@@ -401,6 +465,7 @@ class GroupReplayBuffer(ReplayBuffer):
         return len(self.storage)
 
     def add(self, data: torch.Tensor) -> int:
+        """Store one transition per agent (``data [K, width]``); returns its slot."""
         slot = self.cursor
         self.storage.set(slot, data)
         self.cursor = (slot + 1) % self.capacity
@@ -408,6 +473,20 @@ class GroupReplayBuffer(ReplayBuffer):
             self.sampler.extend(slot)
         self.prewritten = None
         return slot
+
+    def add_many(self, data: torch.Tensor) -> torch.Tensor:
+        """Store ``n`` transitions per agent (``data [K, n, width]``, several rovers per agent) in
+        the next ``n`` slots, round robin; returns the slots ``[n]``."""
+        n = data.shape[1]
+        if n > self.capacity:
+            raise HopperError(f"replay.size {self.capacity} is smaller than one step's {n} transitions")
+        slots = (self.cursor + torch.arange(n)) % self.capacity
+        self.storage.set(slots, data)
+        self.cursor = (self.cursor + n) % self.capacity
+        if self.prioritized:
+            self.sampler.extend(slots)
+        self.prewritten = None
+        return slots
 
     def sample_from(self, uniform: torch.Tensor, extra_slot: int | None = None
                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:

@@ -26,6 +26,18 @@ def learning_rewards(rewards: Rewards, agent: Any) -> Rewards | None:
                    goal=float(spec.goal), hazard=float(spec.hazard))
 
 
+def learning_reward_table(env: HopperEnv, agent: Any) -> torch.Tensor | None:
+    """The learning reward of every move, ``[cells, 4]`` (float32), or None when the agent learns
+    from the environment's reward (no ``agent.learning_reward``)."""
+    learning = learning_rewards(env.rewards, agent)
+    if learning is None:
+        return None
+    t = env.terrain
+    # terrain=body's optional gravity scales the learning move rewards too (step cost included)
+    return torch.as_tensor(transition_table(t.levels, t.goal, learning, env.off_map, cost_scale=t.cost_scale).reward,
+                           dtype=torch.float32)
+
+
 def learning_reward_postproc(env: HopperEnv, agent: Any) -> tuple[Callable | None, str]:
     """The reward the agent learns from, as a collector ``postproc``, and its key.
 
@@ -37,14 +49,10 @@ def learning_reward_postproc(env: HopperEnv, agent: Any) -> tuple[Callable | Non
     (TorchRL's ``RewardScaling`` is affine in the whole reward, goal bonus included, so it cannot
     express this.) Its settings are checked in :mod:`hopper_rl.train.inputs`.
     """
-    learning = learning_rewards(env.rewards, agent)
-    if learning is None:
+    table = learning_reward_table(env, agent)
+    if table is None:
         return None, "reward"
-    t = env.terrain
-    # terrain=body's optional gravity scales the learning move rewards too (step cost included)
-    table = torch.as_tensor(transition_table(t.levels, t.goal, learning, env.off_map, cost_scale=t.cost_scale).reward,
-                            dtype=torch.float32)
-    width = t.width
+    width = env.terrain.width
 
     def postproc(batch: TensorDictBase) -> TensorDictBase:
         cell = batch.get("cell")
@@ -69,3 +77,13 @@ def weight_duplicates(sample: TensorDictBase, width: int) -> None:
     if "priority_weight" in sample.keys():
         weight = weight * sample.get("priority_weight")
     sample.set("priority_weight", weight)
+
+
+def duplicate_weights(move: torch.Tensor) -> torch.Tensor:
+    """:func:`weight_duplicates` for K agents' minibatches at once: ``move [K, B]`` (each row one
+    agent's moves, ``cell * 4 + action`` on its map) -> weights ``[K, B]``, 1 / (copies of the move
+    in that agent's own minibatch)."""
+    span = int(move.max()) + 1
+    key = move + torch.arange(move.shape[0]).unsqueeze(1) * span  # agent k's moves never meet agent j's
+    _, inverse, counts = torch.unique(key, return_inverse=True, return_counts=True)
+    return 1.0 / counts[inverse].float()

@@ -22,7 +22,7 @@ from torchrl.modules import QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
-from hopper_rl.agents.group import GroupDQNLoss, StackedQNet
+from hopper_rl.agents.group import GroupDQNLoss, StackedQNet, StackedQTable
 from hopper_rl.agents.nodes import build as build_node
 from hopper_rl.errors import HopperError
 
@@ -112,7 +112,7 @@ def dqn_loss(value_network: QValueActor, qnet: nn.Module | None = None, *, gamma
     if qnet is None:
         loss = DQNLoss(value_network, **fields)
         loss.make_value_estimator(ValueEstimators.TD0, gamma=float(gamma))
-    elif isinstance(qnet, StackedQNet):
+    elif isinstance(qnet, StackedQNet | StackedQTable):
         loss = GroupDQNLoss(value_network, qnet, float(gamma), **fields)
     else:
         loss = PlainDQNLoss(value_network, qnet, float(gamma), **fields)

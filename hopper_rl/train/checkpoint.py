@@ -7,21 +7,19 @@ Keys every checkpoint has (``evaluate`` needs only these): ``format``, ``config`
 config), ``qnet``, ``target``, ``optimizer``, ``epsilon``, ``frames``, ``episodes``, ``obs_dim``,
 ``terrain``; and ``status``: ``"finished"`` (the end of a run; it also holds ``summary``),
 ``"interrupted"`` (SIGINT/SIGTERM; ``signal`` names it) or ``"periodic"`` (``checkpoint.every_frames``).
-Unfinished ones hold ``resume``: everything :func:`hopper_rl.train.loop.train` restores with
-``resume=true`` (see the README's Reliability section for what is and is not restored).
+Unfinished ones hold ``resume``: everything the engine (:mod:`hopper_rl.train.engine`) restores
+with ``resume=true``, each agent's slice of its group's state (docs/engine.md).
 
 A checkpoint is data, not code: tensors and plain containers (dict, list, tuple, str, int, float,
 bool, None) only, read with ``torch.load(weights_only=True)`` (:mod:`hopper_rl.safe_load`), so a
-crafted file is refused before anything in it runs. What is not such data on its own (the replay
-memory's TensorDict and segment trees, the run state's dataclasses) is converted when saving and
-rebuilt when loading; nothing is allow-listed.
+crafted file is refused before anything in it runs; nothing is allow-listed.
 
-From ``torchrl.checkpoint`` this uses ``GlobalRNGState`` (and the loop ``StopOnSignal``). Not
-``Checkpoint``/``RunCheckpointer``: they write a directory (or an archive) of per-component files
-with rotation, while the project's contract is one ``checkpoint.pt`` that ``evaluate`` and
-``analysis`` read and that is replaced atomically in one rename (a directory cannot be); and not
-``resume_config``: it re-applies a saved config, while a resume here must *refuse* a config that
-differs in anything but :data:`hopper_rl.config.NOT_LEARNING_KEYS` (:func:`config_changes`).
+Not ``torchrl.checkpoint``'s ``Checkpoint``/``RunCheckpointer``: they write a directory (or an
+archive) of per-component files with rotation, while the project's contract is one
+``checkpoint.pt`` that ``evaluate`` and ``analysis`` read and that is replaced atomically in one
+rename (a directory cannot be); and not ``resume_config``: it re-applies a saved config, while a
+resume here must *refuse* a config that differs in anything but
+:data:`hopper_rl.config.NOT_LEARNING_KEYS` (:func:`config_changes`).
 """
 
 from __future__ import annotations
@@ -35,15 +33,6 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-from tensordict import TensorDict
-from torchrl.checkpoint import GlobalRNGState
-from torchrl.data import TensorDictReplayBuffer
-from torchrl.data.replay_buffers.samplers import (
-    MinSegmentTreeFp32,
-    MinSegmentTreeFp64,
-    SumSegmentTreeFp32,
-    SumSegmentTreeFp64,
-)
 
 from hopper_rl.config import DERIVED_KEYS, NOT_LEARNING_KEYS, changes_learning
 from hopper_rl.errors import HopperError
@@ -56,9 +45,6 @@ REQUIRED: dict[str, type | tuple[type, ...]] = {"config": dict, "qnet": Mapping,
 # Settings that may change between an interrupted run and its resume: those that do not change what
 # is learned (how it is shown, recorded or checkpointed, and the CPU threads).
 RESUMABLE_CHANGES = NOT_LEARNING_KEYS
-# What a prioritized sampler's state_dict() holds its priorities in: C++ objects that weights_only
-# cannot rebuild, so a checkpoint holds their leaves (a tensor) instead.
-SEGMENT_TREES = (SumSegmentTreeFp32, MinSegmentTreeFp32, SumSegmentTreeFp64, MinSegmentTreeFp64)
 
 
 def atomic_save(obj: Any, path: Path) -> None:
@@ -109,66 +95,6 @@ def load_checkpoint(path: str | Path) -> dict:
             name = getattr(kind, "__name__", kind)
             raise HopperError(f"{path}: damaged checkpoint: {key!r} is missing or not a {name}")
     return ckpt
-
-
-# -- resume state ------------------------------------------------------------------------------
-def replay_state(buffer: TensorDictReplayBuffer) -> dict:
-    """The replay memory's contents and its sampler/writer/RNG state, in one dict of tensors and
-    plain containers (what ``torch.load(weights_only=True)`` reads back).
-
-    TorchRL's ``state_dict()`` also holds the whole preallocated storage (``replay.size`` rows,
-    e.g. 500 000 for agent=fast, however few are filled), and ``dumps()`` writes a directory, which
-    cannot be replaced atomically with the rest of the checkpoint. So only the filled rows are kept
-    (a TensorDict's nested dict of tensors), beside the sampler's state (its max priority, and the
-    leaves of the sum and min trees of prioritized replay), the writer's cursor and the sampling
-    generator, all from the buffer's public ``state_dict()``."""
-    n = len(buffer)
-    state = buffer.state_dict()
-    rng = state.get("_rng")  # (generator state, device), or None: the key TorchRL's state_dict uses
-    sampler = buffer.sampler.state_dict()
-    trees = {key: value for key, value in sampler.items() if isinstance(value, SEGMENT_TREES)}
-    return {"len": n, "contents": buffer.storage[:n].clone().to_dict() if n else None,
-            "writer": buffer.writer.state_dict(),
-            "sampler": {key: value for key, value in sampler.items() if key not in trees},
-            # a tree's leaves determine it (its own pickling keeps just them): index i is slot i's priority
-            "sampler_trees": {key: tree[torch.arange(tree.size)] for key, tree in trees.items()},
-            "rng": None if rng is None else rng[0]}
-
-
-def load_replay(buffer: TensorDictReplayBuffer, state: dict) -> None:
-    """Refill a fresh buffer built from the same config, exactly as :func:`replay_state` saw it."""
-    if state["len"]:
-        contents = TensorDict(state["contents"], batch_size=[state["len"]])
-        if "index" in contents.keys():  # written by the buffer itself on sampling, not stored data
-            contents = contents.exclude("index")
-        # extend() on an empty buffer writes rows 0..n-1, where they were; the writer's cursor and
-        # the sampler's priorities are then set back to the saved ones.
-        buffer.extend(contents)
-    buffer.writer.load_state_dict(state["writer"])
-    # the fresh sampler's own state_dict() gives trees of the configured class and size (copies),
-    # whose leaves are then set to the saved ones
-    sampler = {**buffer.sampler.state_dict(), **state["sampler"]}
-    for key, leaves in state["sampler_trees"].items():
-        if sampler[key].size != len(leaves):  # the C++ tree does not check its indices
-            raise ValueError(f"replay sampler's {key} holds {len(leaves)} priorities, the memory {sampler[key].size}")
-        sampler[key].update(torch.arange(len(leaves)), leaves)
-    buffer.sampler.load_state_dict(sampler)
-    if state["rng"] is not None:
-        rng = torch.Generator()
-        rng.set_state(state["rng"])
-        buffer.set_rng(rng)
-    if len(buffer) != state["len"]:
-        raise HopperError(f"checkpoint's replay memory did not load ({len(buffer)} of {state['len']} rows)")
-
-
-def global_rng_state() -> dict:
-    """Python's, numpy's and torch's global generators (TorchRL's ``GlobalRNGState``: tuples, numbers
-    and tensors, numpy's key array among them, so data-only as it is)."""
-    return GlobalRNGState().state_dict()
-
-
-def set_global_rng_state(state: dict) -> None:
-    GlobalRNGState().load_state_dict(state)
 
 
 def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:

@@ -1,56 +1,64 @@
-"""The training engine: K independent agents of the paper's family trained in lockstep, K >= 1.
+"""The one training engine: K independent agents of the DQN family trained in lockstep, K >= 1.
 
-``python -m hopper_rl.run -m +exp=terrainB seed='range(16)' hydra/launcher=vectorized`` hands the
-sweep's jobs to :func:`train_group` (through the launcher plugin in ``hydra_plugins/``) as groups
-of K agents. Each job keeps its own run directory with the files a single run writes
-(``summary.json``, ``episodes.csv``, ``evals.csv``, ``checkpoint.pt``, ``recording.rrd``).
+Every entry point trains here. ``python -m hopper_rl.run +exp=...`` is a group of one
+(:func:`train`); ``python -m hopper_rl.run -m ... seed='range(16)' hydra/launcher=vectorized``
+hands the sweep's jobs to :func:`train_group` (through the launcher plugin in ``hydra_plugins/``)
+as groups of K agents; ``agent=fast`` is the same engine with Q tables. Each job keeps its own run
+directory (``summary.json``, ``episodes.csv``, ``evals.csv``, ``checkpoint.pt``, ``recording.rrd``).
 
-A frame, once for all K agents (:meth:`_GroupRun.loop`):
+A step, once for all K agents and their N = ``env.num_envs`` rovers each (:meth:`_GroupRun.loop`):
 
-    draws      each agent's uniforms from its own torch.Generator (a block of frames at a time)
-    act        ε-greedy on the stacked Q network (hopper_rl.agents.group.StackedQNet)
-    step       every rover through its job's HopperEnv transition table (Rovers)
-    store      GroupReplayBuffer.add: one looked-up transition row per agent (TorchRL ReplayBuffer)
-    learn      GroupReplayBuffer.sample_from -> GroupDQNLoss.terms (TorchRL DQNLoss, [K, B]) ->
-               loss.backward() (autograd) -> torch.optim step -> new PER priorities |td| ->
-               HardUpdate.step (TorchRL's; copies every target_update_interval updates)
+    draws      each agent's uniforms from its own torch.Generator (a block of steps at a time)
+    act        ε-greedy on the stacked Q network or tables (hopper_rl.agents.group)
+    step       every rover through its job's HopperEnv transition table (Rovers): N frames per agent
+    store      GroupReplayBuffer.add: one looked-up transition row per rover (TorchRL ReplayBuffer),
+               with the reward the agent learns from (agent.learning_reward, else the env's)
+    learn      every collector.steps_per_batch steps (a batch): agent.updates_per_batch times
+               GroupReplayBuffer.sample_from -> (duplicate weights) -> GroupDQNLoss.terms (TorchRL
+               DQNLoss, [K, B]) -> loss.backward() (autograd) -> torch.optim step -> new PER
+               priorities |td| -> HardUpdate.step (TorchRL's; copies every target_update_interval)
     track      returns, accumulated Qtarget, a CSV row per finished episode
-    evaluate   every eval.every_frames: each agent's greedy path, scored against the oracle
+    evaluate   every eval.every_frames: each agent's greedy path, scored against the oracle; then
+               each agent's stopping rule (eval.stop_rule: stable, or fixed_point, stopping.py)
 
-What is shared and what is not. Agent k has its own Q network, target network, optimiser state
+What is shared and what is not. Agent k has its own Q network (or table), target, optimiser state
 (one ``torch.optim`` over stacked weights is K optimisers: RMSProp, Adam and SGD are
-elementwise), replay memory with its PER priorities, ε, rover, episode counters, evaluations and
-random stream (seeded with its job's ``seed`` and nothing else). The loss is the sum of the
-agents' own losses, so autograd gives each agent its own gradient. At a fixed group shape an
-agent's results do not depend on its companions, bit for bit; across group sizes they agree in
-distribution (batched kernels may sum in another order; README, "Reproducibility").
+elementwise), replay memory with its PER priorities, ε, rovers, episode counters, evaluations,
+stopping rule and random stream (seeded with its job's ``seed`` and nothing else). The loss is the
+sum of the agents' own losses, so autograd gives each agent its own gradient. At a fixed group
+shape an agent's results do not depend on its companions, bit for bit; across group sizes they
+agree in distribution (batched kernels may sum in another order; README, "Reproducibility").
 
-Per agent the algorithm is the single-seed loop's (``hopper_rl/train/loop.py``) for one rover,
-one frame per batch: the transition stored with PER's default priority, then
-``updates_per_batch`` updates on every ``agent.learn_every``-th frame once the memory holds
+Per agent: each transition stored with PER's default priority; ``updates_per_batch`` updates per
+batch that reaches a multiple of ``agent.learn_every`` frames, once the memory holds
 ``max(learning_starts, batch_size)`` transitions (PER's independent draws or, with
 ``replay.sampling=segments``, Eq. 17's one draw per equal priority segment; β annealed to
-``beta_end``), ε stepped per update (or per frame with ``agent.eps_anneal_per=frame``), with
-``env.slip`` HopperEnv's slip rule. Its random draws come from its own stream, not the global
-generators, so the same seed here and in the single-seed loop are two samples of one process.
+``beta_end``); ε stepped per update (or per frame with ``agent.eps_anneal_per=frame``);
+``env.slip`` HopperEnv's slip rule. An agent whose stopping rule fires writes its outputs then and
+is no longer logged; the group trains on until every agent has stopped or the frames are done.
 
 The rovers: each job's ``HopperEnv`` supplies its transition and observation tables; the K tables
 are concatenated (agent k's cells are offset by the cells before it), so one gather steps every
-rover, on the same or on different maps. The environment's TorchRL ``step`` would build a
-TensorDict per frame, so its raw tables are used, as the greedy evaluation does.
+rover, on the same or on different maps. Why not the environment's TorchRL ``step`` and a TorchRL
+collector: they build TensorDicts per step, several times a frame's whole cost at K = 1 (the
+single-seed TorchRL loop that did so ran the paper's agent at 0.45x SB3; deleted, last at commit
+7dc2103; ``benchmarks/results/pipeline_overhead.md``), so the tables are used as the greedy
+evaluation uses them, and ``tests/test_vectorized.py`` checks every stored transition against
+``HopperEnv.step``.
 
 A warm start (``agent.init=PATH``, per job) loads a run's network and target into that agent.
+Not supported (a one-line error): TorchRL replay nodes set by hand, live recording modes in groups.
 
-Not supported yet (a one-line error): Q tables and ``agent=fast``'s extras (learning reward,
-duplicate weights, the stopping rule), several rovers per agent, more than one frame per batch.
-Checkpoints and resume: SIGINT/SIGTERM stops the group at the end of the current frame; every
-job then gets a resumable ``checkpoint.pt`` (``status: interrupted``) holding its agent's slice of
-the group's state (networks, optimiser, ε, replay memory with priorities, rover and episode in
-progress, random stream, counters, evaluations), and :class:`GroupInterrupted` is raised;
-``checkpoint.every_frames`` adds periodic ones (against a hard kill). ``resume=true``
-(:func:`job_status`) puts the same group back together (:func:`resume_key`) and continues it to
-``collector.total_frames``: the same results as the uninterrupted group, bit for bit (tested),
-timings aside. Checkpoints hold tensors and plain containers only.
+Checkpoints and resume: SIGINT/SIGTERM stops the group at the end of the current batch; every
+running job then gets a resumable ``checkpoint.pt`` (``status: interrupted``) holding its agent's
+slice of the group's state (networks, optimiser, ε, replay memory with priorities, rovers and
+episodes in progress, tried moves, random stream, counters, evaluations), and
+:class:`TrainingInterrupted` is raised; ``checkpoint.every_frames`` adds periodic ones (against a
+hard kill). ``resume=true`` (:func:`job_status`) puts the same group back together
+(:func:`resume_key`) and continues it to ``collector.total_frames``: the same results as the
+uninterrupted group, bit for bit (tested), timings aside. (An agent that had stopped by its rule
+is finished and not trained again; the rest then continue as a smaller group: equal in
+distribution.) Checkpoints hold tensors and plain containers only.
 """
 
 from __future__ import annotations
@@ -62,7 +70,7 @@ import os
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -73,7 +81,8 @@ from tqdm import tqdm
 
 from hopper_rl.agents import anneal_beta, make_actor, make_loss, make_optimizer, make_qnet
 from hopper_rl.agents.batched import BatchedPrioritizedSampler
-from hopper_rl.agents.group import BatchedUniformSampler, GroupReplayBuffer, StackedQNet, TransitionFields
+from hopper_rl.agents.group import BatchedUniformSampler, GroupReplayBuffer, TransitionFields, stack_qnets
+from hopper_rl.agents.learning import duplicate_weights, learning_reward_table
 from hopper_rl.agents.networks import count_height_levels
 from hopper_rl.agents.segment_sampler import BatchedSegmentSampler
 from hopper_rl.agents.warm_start import warm_start
@@ -83,16 +92,17 @@ from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
 from hopper_rl.train.checkpoint import FORMAT, RESTORE_ERRORS, atomic_save, damaged, previous_run, terrain_state
 from hopper_rl.train.evaluation import greedy_rollout, oracle_scores
-from hopper_rl.train.inputs import Inputs
+from hopper_rl.train.inputs import Inputs, prepare
 from hopper_rl.train.interrupt import StopOnSignal
 from hopper_rl.train.metrics import Convergence
 from hopper_rl.train.sinks import EPISODES_CSV, EVALS_CSV, Sinks, check_csv_rows
+from hopper_rl.train.stopping import FixedPointCheck, TransitionModel, untried_bound
 
-__all__ = ["GroupInterrupted", "Job", "group_key", "job_status", "resume_key", "train_group", "train_one",
+__all__ = ["TrainingInterrupted", "Job", "group_key", "job_status", "resume_key", "train", "train_group",
            "unsupported"]
 
 CHECKPOINT = "checkpoint.pt"
-ENGINE = "hopper_rl.engine/1"  # the resume state's format: checkpoints this engine can continue
+ENGINE = "hopper_rl.engine/2"  # the resume state's format: checkpoints this engine can continue
 SUMMARY = "summary.json"
 # Keys that may differ between the jobs of one group: each agent has its own seed and its own map.
 PER_AGENT_KEYS = ("seed", "terrain")
@@ -111,7 +121,7 @@ class Job:
     resume: dict | None = None  # the checkpoint it continues from (job_status), or None: a fresh start
 
 
-class GroupInterrupted(BaseException):
+class TrainingInterrupted(BaseException):
     """SIGINT/SIGTERM stopped a group; each of its jobs has a resumable checkpoint.
 
     A ``BaseException`` like ``KeyboardInterrupt``: Hydra's job runner must not swallow it."""
@@ -135,16 +145,7 @@ def group_key(cfg: DictConfig) -> str:
 def unsupported(cfg: DictConfig, agents: int = 1) -> list[str]:
     """The settings of ``cfg`` this engine does not run yet (empty: it runs it), for a group of
     ``agents``."""
-    a = cfg.agent
     unsupported = [
-        (bool(a.get("table", False)), "agent.table (Q tables)"),
-        (bool(a.get("learning_reward")), "agent.learning_reward"),
-        (bool(a.get("dedup_weights", False)), "agent.dedup_weights"),
-        (int(cfg.eval.stop_when_stable) != 0, "eval.stop_when_stable"),
-        (str(cfg.eval.get("stop_rule", "stable")) != "stable", f"eval.stop_rule={cfg.eval.get('stop_rule')}"),
-        (cfg.eval.get("max_steps") is not None, f"eval.max_steps={cfg.eval.get('max_steps')}"),
-        (int(cfg.env.num_envs) != 1, f"env.num_envs={cfg.env.num_envs} (one rover per agent)"),
-        (int(cfg.collector.steps_per_batch) != 1, "collector.steps_per_batch != 1"),
         # K live viewers (spawn) or K servers on one port (serve) are not what a sweep wants
         (agents > 1 and str(cfg.record.mode).lower() not in ("off", "save"),
          f"record.mode={cfg.record.mode} (off or save in a group)"),
@@ -156,13 +157,19 @@ def check_supported(cfg: DictConfig, agents: int = 2) -> None:
     """A one-line error naming every setting of ``cfg`` this engine does not run yet."""
     bad = unsupported(cfg, agents)
     if bad:
-        raise HopperError(f"hydra/launcher=vectorized does not support {', '.join(bad)}; "
-                          f"run these jobs with another launcher")
+        where = "the training engine" if agents == 1 else "hydra/launcher=vectorized"
+        raise HopperError(f"{where} does not support {', '.join(bad)}"
+                          + ("" if agents == 1 else "; run these jobs with another launcher"))
 
 
-def train_one(cfg: DictConfig, run_dir: Path, run_name: str, inputs: Inputs) -> dict:
+def train(cfg: DictConfig, run_dir: Path, run_name: str = "run", inputs: Inputs | None = None) -> dict:
     """One run (``python -m hopper_rl.run``, or a sweep job of another launcher): a group of one.
-    Continues the run in ``run_dir`` with ``resume=true`` (:func:`job_status`)."""
+    Writes ``episodes.csv``, ``evals.csv``, ``checkpoint.pt``, ``summary.json`` (and the recording)
+    into ``run_dir``; returns the summary. ``inputs``: :func:`hopper_rl.train.inputs.prepare`'s
+    result if the caller checked them already. Continues the run in ``run_dir`` with
+    ``resume=true`` (:func:`job_status`); raises :class:`TrainingInterrupted` after SIGINT/SIGTERM."""
+    inputs = inputs or prepare(cfg)
+    check_supported(cfg, agents=1)
     run_dir.mkdir(parents=True, exist_ok=True)
     job = Job(cfg, run_dir, run_name, inputs)
     summary = job_status(job)
@@ -237,10 +244,13 @@ def resume_key(job: Job) -> str:
 
 
 class Rovers:
-    """One rover per agent, each on its own job's map: the jobs' transition tables concatenated."""
+    """``env.num_envs`` rovers (N) per agent, each agent's on its own job's map: the jobs' transition
+    tables concatenated (agent k's cells offset by the cells before it), so one gather steps every
+    rover. Cells, step counts: ``[K, N]``, global indices."""
 
     def __init__(self, jobs: list[Job]) -> None:
         self.envs = [make_env(j.cfg.env, j.inputs.terrain, seed=int(j.cfg.seed), num_envs=1) for j in jobs]
+        self.n = int(jobs[0].cfg.env.num_envs)  # equal in a group (group_key)
         dims = {e.observations.shape[1] for e in self.envs}
         if len(dims) != 1:
             raise HopperError(f"a vectorised group needs one observation size, got {sorted(dims)}")
@@ -250,49 +260,57 @@ class Rovers:
         off = [int(o) for o in self.offset]
         self.next_state = torch.cat([torch.as_tensor(x.next_state) + o for x, o in zip(t, off, strict=True)])
         self.reward = torch.cat([torch.as_tensor(x.reward, dtype=torch.float32) for x in t])
+        # what the agents learn from: agent.learning_reward's table, or the environment's reward
+        learning = [learning_reward_table(e, j.cfg.agent) for e, j in zip(self.envs, jobs, strict=True)]
+        self.learning_reward = self.reward if learning[0] is None else torch.cat(learning)
         self.terminal = torch.cat([torch.as_tensor(x.terminal) for x in t])
         self.goal_hit = torch.cat([torch.as_tensor(x.reached_goal) for x in t])
         self.flat_next, self.flat_reward = self.next_state.reshape(-1), self.reward.reshape(-1)
+        self.flat_learning_reward = self.learning_reward.reshape(-1)
         self.flat_terminal, self.flat_success = self.terminal.reshape(-1), (self.terminal & self.goal_hit).reshape(-1)
         self.obs = torch.cat([e.observations for e in self.envs])
-        self.start = torch.tensor([e.terrain.index(e.terrain.start) for e in self.envs]) + self.offset
-        self.random_start = torch.tensor([e.start_mode == "random" for e in self.envs])
+        self.start = (torch.tensor([e.terrain.index(e.terrain.start) for e in self.envs]) + self.offset)[:, None]
+        self.random_start = torch.tensor([e.start_mode == "random" for e in self.envs])[:, None]
         goal = [e.terrain.index(e.terrain.goal) for e in self.envs]
-        self.pool_size = sizes - 1  # random starts: any cell but the goal
-        self.goal_local = torch.tensor(goal)
-        self.max_steps = torch.tensor([e.max_steps for e in self.envs])
-        self.slip = torch.tensor([e.slip for e in self.envs], dtype=torch.float64)
+        self.pool_size = (sizes - 1)[:, None]  # random starts: any cell but the goal
+        self.goal_local = torch.tensor(goal)[:, None]
+        self.max_steps = torch.tensor([e.max_steps for e in self.envs])[:, None]
+        self.slip = torch.tensor([e.slip for e in self.envs], dtype=torch.float64)[:, None]
         self.slips = bool((self.slip > 0).any())
         width = max(int(s) for s in sizes)  # per-agent observation tables, padded, for evaluations
         self.eval_obs = torch.zeros(len(jobs), width, self.obs.shape[1])
         for k, e in enumerate(self.envs):
             self.eval_obs[k, : e.observations.shape[0]] = e.observations
-        self.state = self.start.clone()
-        self.steps = torch.zeros(len(jobs), dtype=torch.int64)
+        self.state = self.start.expand(len(jobs), self.n).clone()
+        self.steps = torch.zeros(len(jobs), self.n, dtype=torch.int64)
+
+    def observe(self, cells: torch.Tensor) -> torch.Tensor:
+        """The observations ``[K, N, D]`` of cells ``[K, N]``."""
+        return self.obs.index_select(0, cells.reshape(-1)).view(*cells.shape, self.obs.shape[1])
 
     def draw_start(self, uniform: torch.Tensor) -> torch.Tensor:
-        """Start cells (global indices) from ``uniform [K]``: fixed, or uniform over all cells but the goal."""
+        """Start cells (global indices) from ``uniform [K, N]``: fixed, or uniform over all cells but the goal."""
         pick = (uniform * self.pool_size).long().clamp_(max=self.pool_size - 1)
         pick = pick + (pick >= self.goal_local).long()  # skip the goal
-        return torch.where(self.random_start, pick + self.offset, self.start)
+        return torch.where(self.random_start, pick + self.offset[:, None], self.start)
 
     def executed(self, action: torch.Tensor, uniform: torch.Tensor) -> torch.Tensor:
         """The actions executed for the chosen ones under ``env.slip`` (HopperEnv.slipped's rule,
-        Eq. 3), from ``uniform [K, 2]``: with probability ``slip`` (first column) the move is one of
-        the three other actions, uniformly (second column: ``action + 1 + floor(3 u) mod 4``)."""
-        slips = uniform[:, 0] < self.slip
-        shift = 1 + (uniform[:, 1] * 3).long().clamp_(max=2)
+        Eq. 3), from ``uniform [K, N, 2]``: with probability ``slip`` (first column) the move is one
+        of the three other actions, uniformly (second column: ``action + 1 + floor(3 u) mod 4``)."""
+        slips = uniform[..., 0] < self.slip
+        shift = 1 + (uniform[..., 1] * 3).long().clamp_(max=2)
         return torch.where(slips, (action + shift) % 4, action)
 
     def step(self, action: torch.Tensor, slip_uniform: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
-        """One step of every rover: ``(next cells, rewards, terminated, reached the goal, done,
-        moves)``, ``moves`` the executed moves' rows ``cell * 4 + action`` of the flat tables;
-        ``slip_uniform [K, 2]`` (with ``env.slip > 0``) draws the slips."""
+        """One step of every rover (``action [K, N]``): ``(next cells, rewards, terminated, reached
+        the goal, done, moves)``, ``moves`` the executed moves' rows ``cell * 4 + action`` of the
+        flat tables; ``slip_uniform [K, N, 2]`` (with ``env.slip > 0``) draws the slips."""
         if self.slips:
             action = self.executed(action, slip_uniform)
         at = torch.add(action, self.state, alpha=NUM_ACTIONS)  # one flat index for the [cells * actions] tables
-        nxt, reward = self.flat_next.index_select(0, at), self.flat_reward.index_select(0, at)
-        term, success = self.flat_terminal.index_select(0, at), self.flat_success.index_select(0, at)
+        nxt, reward = self.flat_next.take(at), self.flat_reward.take(at)
+        term, success = self.flat_terminal.take(at), self.flat_success.take(at)
         self.steps += 1
         return nxt, reward, term, success, term | (self.steps >= self.max_steps), at  # done: ended or truncated
 
@@ -316,7 +334,7 @@ class Learners:
                 targets[-1] = copy.deepcopy(nets[-1])
                 warm_start(nets[-1], j.cfg.agent.init, j.inputs.terrain, j.cfg.agent, j.cfg.env, target=targets[-1])
         k = len(jobs)
-        self.net = StackedQNet(nets, str(a.activation))
+        self.net = stack_qnets(nets, str(a.activation))  # StackedQNet, or StackedQTable for agent.table
         actor = make_actor(self.net, rovers.envs[0].action_spec_unbatched)
         self.loss, self.updater = make_loss(a, actor, self.net)  # GroupDQNLoss + HardUpdate (TorchRL's nodes)
         with torch.no_grad():  # the target starts as the online net, or as the warm start's target
@@ -326,7 +344,7 @@ class Learners:
         self.batch_size = int(a.batch_size)
         self.updates_per_frame = int(a.updates_per_batch)
         self.learning_starts = max(int(a.learning_starts), self.batch_size)
-        # cadence and ε schedule as the single-seed loop's (hopper_rl.train.loop.learn)
+        # the learning cadence (agent.learn_every) and ε schedule (per update, or per frame)
         self.learn_every = int(a.get("learn_every", 1))
         self.eps_per_frame = str(a.get("eps_anneal_per", "update")) == "frame"
         if r.kind == "prioritized":  # replay.sampling: TorchRL's independent draws, or Eq. 17's segments
@@ -335,15 +353,21 @@ class Learners:
             sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
         else:
             sampler = BatchedUniformSampler()
-        self.fields = TransitionFields(obs_dim)
+        # agent.dedup_weights: each sampled move weighted by 1 / its copies in the minibatch
+        self.dedup = bool(a.get("dedup_weights", False))
+        self.fields = TransitionFields(obs_dim, with_move=self.dedup)
         self.replay = GroupReplayBuffer(k, int(r.size), self.fields.width, self.batch_size, sampler)
         # every move's replay row (cell * 4 + action, Rovers' flat order), so storing a frame is one
         # look-up and one write instead of a write per field (size: 4 rows per cell, small beside
-        # the replay memory's capacity rows)
+        # the replay memory's capacity rows); the reward is the one the agent learns from
         discount = self.gamma * (1.0 - rovers.flat_terminal.float())  # TD target: r + discount * Q_target(s', a*)
+        cells = len(rovers.obs)
+        sizes = torch.tensor([e.terrain.levels.size for e in rovers.envs])
+        local_cell = torch.arange(cells) - torch.repeat_interleave(rovers.offset, sizes)
         self.transitions = self.fields.rows(
-            rovers.obs.repeat_interleave(NUM_ACTIONS, 0), torch.arange(NUM_ACTIONS).repeat(len(rovers.obs)),
-            rovers.flat_reward, rovers.obs[rovers.flat_next], discount)
+            rovers.obs.repeat_interleave(NUM_ACTIONS, 0), torch.arange(NUM_ACTIONS).repeat(cells),
+            rovers.flat_learning_reward, rovers.obs[rovers.flat_next], discount,
+            move=local_cell.repeat_interleave(NUM_ACTIONS) * NUM_ACTIONS + torch.arange(NUM_ACTIONS).repeat(cells))
         self.slips = rovers.slips
         self.eps_init = torch.tensor(float(a.eps_init), dtype=torch.float32)
         self.eps_end = torch.tensor(float(a.eps_end), dtype=torch.float32)
@@ -352,24 +376,28 @@ class Learners:
         self.updates = 0
         self.loss_sum = torch.zeros(k, dtype=torch.float64)
 
-    def step_eps(self) -> None:
-        """EGreedyModule.step's arithmetic: ε down by one step, not below ``eps_end``."""
-        self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
+    def step_eps(self, steps: int = 1) -> None:
+        """EGreedyModule.step's arithmetic (``steps`` times): ε down by one step, not below ``eps_end``."""
+        for _ in range(steps):
+            self.eps = torch.maximum(self.eps_end, self.eps - self.eps_delta)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, coin: torch.Tensor, random_action: torch.Tensor) -> torch.Tensor:
-        """ε-greedy actions ``[K]``: ``random_action`` (long) where ``coin < ε``, else the greedy one."""
-        greedy = self.net(obs.unsqueeze(1)).squeeze(1).argmax(-1)
-        return torch.where(coin < self.eps, random_action, greedy)
+        """ε-greedy actions ``[K, N]`` for ``obs [K, N, D]``: ``random_action`` (long) where
+        ``coin < ε``, else the greedy one."""
+        greedy = self.net(obs).argmax(-1)
+        return torch.where(coin < self.eps[:, None], random_action, greedy)
 
-    def store(self, moves: torch.Tensor, action: torch.Tensor) -> tuple[int, torch.Tensor, torch.Tensor]:
-        """Store the frame's transitions (``moves``: the executed moves, :meth:`Rovers.step`;
-        ``action``: the chosen actions, which differ under ``env.slip``); returns the slot, the
-        next observations ``[K, D]`` and the discounts ``[K]`` stored."""
-        row = self.transitions.index_select(0, moves)
+    def store(self, moves: torch.Tensor, action: torch.Tensor) -> tuple[int | torch.Tensor, torch.Tensor, ...]:
+        """Store the step's transitions (``moves [K, N]``: the executed moves, :meth:`Rovers.step`;
+        ``action``: the chosen actions, which differ under ``env.slip``); returns the slot (one rover)
+        or slots ``[N]``, and the stored rewards, next observations ``[K, N, D]`` and discounts ``[K, N]``."""
+        rows = self.transitions[moves]
         if self.slips:  # the agent learns from the action it chose, the move from the one executed
-            row[:, self.fields.action_column] = action
-        return self.replay.add(row), row[:, self.fields.next_obs_columns], row[:, -1]
+            rows[..., self.fields.action_column] = action.float()
+        slot = self.replay.add(rows[:, 0]) if rows.shape[1] == 1 else self.replay.add_many(rows)
+        f = self.fields
+        return slot, rows[..., f.reward_column], rows[..., f.next_obs_columns], rows[..., f.discount_column]
 
     def td_target(self, reward: torch.Tensor, next_obs: torch.Tensor, discount: torch.Tensor) -> torch.Tensor:
         """``r + γ (1 - terminated) Q_target(s', a*)`` under the current networks (the loss's);
@@ -383,6 +411,9 @@ class Learners:
         index, rows, weight = self.replay.sample_from(uniform, new_slot)
         f = self.fields.view(rows)
         b = self.batch_size
+        if self.dedup:
+            dup = duplicate_weights(f["move"][:, :b])
+            weight = dup if weight is None else dup * weight
         loss, per_agent, y, td = self.loss.terms(f["obs"], f["action"][:, :b], f["reward"], f["next_obs"],
                                                  f["discount"], weight, rides=rows.shape[1] - b)
         self.optim.zero_grad()
@@ -478,9 +509,14 @@ class AgentLog:
     greedy: Any = None
     values: torch.Tensor | None = None
     resumes: int = 0
+    fixed_point: FixedPointCheck | None = None  # eval.stop_rule=fixed_point: the last check
+    summary: dict | None = None  # set when the agent stopped (its stopping rule) or the run ended
+    closed: bool = False
 
     def close(self) -> None:
-        self.sinks.close()
+        if not self.closed:
+            self.closed = True
+            self.sinks.close()
 
 
 def _open_logs(jobs: list[Job]) -> list[AgentLog]:
@@ -510,7 +546,7 @@ def train_group(jobs: list[Job]) -> list[dict]:
 
     Jobs with :attr:`Job.resume` set (:func:`job_status`) continue from their checkpoints, which
     must come from one group at one frame. Raises :class:`HopperError` on a setting the engine does
-    not run, :class:`GroupInterrupted` after SIGINT/SIGTERM (every job then has a resumable
+    not run, :class:`TrainingInterrupted` after SIGINT/SIGTERM (every job then has a resumable
     checkpoint)."""
     if not jobs:
         return []
@@ -539,72 +575,103 @@ def train_group(jobs: list[Job]) -> list[dict]:
                 run.load_states(states)
             run.loop()
             stop.saving = True  # from here on a signal no longer stops anything: finishing is quicker
-            if stop.requested and run.frames < run.total:
+            if stop.requested and run.frames < run.total and run.running():
                 run.checkpoint("interrupted")
-                raise GroupInterrupted(str(stop.signal_name), run.frames, run.total)
-            summaries = run.finish()
-            for k, s in enumerate(summaries):
-                run.checkpoint("finished", k, s)
-                write_json(jobs[k].run_dir / SUMMARY, s)
+                raise TrainingInterrupted(str(stop.signal_name), run.frames, run.total)
+            run.finish()
     finally:
         for log in logs:
             log.close()
-    return summaries
+    return [log.summary for log in logs]
 
 
 class _GroupRun:
-    """The lockstep loop over frames: act -> step -> store -> learn -> track -> evaluate."""
+    """The lockstep loop: act -> step -> store -> (every ``collector.steps_per_batch`` steps) learn
+    -> track -> evaluate -> stop? A step moves each agent's ``env.num_envs`` rovers once: N frames."""
 
     def __init__(self, jobs: list[Job], rovers: Rovers, learners: Learners, logs: list[AgentLog],
                  stop: StopOnSignal) -> None:
         self.jobs, self.rovers, self.learners, self.logs, self.stop = jobs, rovers, learners, logs, stop
         cfg = jobs[0].cfg
-        self.cfg, self.k = cfg, len(jobs)
+        self.cfg, self.k, self.n = cfg, len(jobs), rovers.n
         self.total = int(cfg.collector.total_frames)
+        self.batch_steps = int(cfg.collector.steps_per_batch)
+        self.batch_frames = self.n * self.batch_steps
+        # one rover, one frame per batch (the paper's agent): the new transition's TD target rides
+        # along in the first update's minibatch pass instead of a pass of its own
+        self.rides = self.batch_frames == 1
         self.eval_every = int(cfg.eval.every_frames)
         self.ckpt_every = int(cfg.checkpoint.every_frames)
+        cap = cfg.eval.get("max_steps")  # greedy-path cap: None the episode cap, 0 until it ends or revisits a cell
+        self.eval_cap = [None if cap is None else (e.terrain.levels.size if int(cap) == 0 else int(cap))
+                         for e in rovers.envs]
+        self.stop_rule = str(cfg.eval.get("stop_rule", "stable"))
+        self.stop_when_stable = int(cfg.eval.stop_when_stable)
+        tol = cfg.eval.get("value_tol")
+        self.value_tol = None if tol is None else float(tol)
         self.frames = 0
         # the β schedule's settings read once: an OmegaConf attribute read per frame costs more than the
         # schedule itself
         self.beta_schedule = SimpleNamespace(**{key: cfg.replay.get(key) for key in
                                                 ("beta", "beta_end", "beta_anneal_frames")})
         self.generators = [torch.Generator().manual_seed(int(j.cfg.seed)) for j in jobs]
-        self.columns = RANDOM_COLUMNS + learners.batch_size * learners.updates_per_frame
-        # env.slip's two draws per frame come last, so runs without slip keep their draws (and results)
+        # per agent and step: N ε coins, N random actions, N start draws, the minibatches' draws,
+        # then (with env.slip) 2 N slip draws -- for one rover the layout of every earlier version
+        n = self.n
+        self.columns = RANDOM_COLUMNS * n + learners.batch_size * learners.updates_per_frame
         self.slip_column = self.columns
-        self.columns += 2 * rovers.slips
+        self.columns += 2 * n * rovers.slips
         self.block: torch.Tensor | None = None
         self.block_actions: torch.Tensor | None = None
-        self.ret = torch.zeros(self.k)
-        self.qtarget = torch.zeros(self.k)
-        self.loss_mark = torch.zeros(self.k, dtype=torch.float64)
-        self.count_mark = torch.zeros(self.k, dtype=torch.int64)
+        self.ret = torch.zeros(self.k, n)
+        self.qtarget = torch.zeros(self.k, n)
+        self.loss_mark = torch.zeros(self.k, n, dtype=torch.float64)
+        self.count_mark = torch.zeros(self.k, n, dtype=torch.int64)
         self.recording = any(str(j.cfg.record.mode).lower() != "off" for j in jobs)
-        # each rover's cells in its current episode (local indices), for recorded trajectories:
-        # one indexed write per frame instead of K Python appends
         self.agents = torch.arange(self.k)
+        # eval.stop_rule=fixed_point: the moves each agent has tried (flat over the group's tables);
+        # their outcomes are the maps' own (deterministic moves), so this mask is the whole model
+        self.tried: torch.Tensor | None = None
+        if self.stop_rule == "fixed_point":
+            self.tried = torch.zeros(rovers.flat_next.numel(), dtype=torch.bool)
+            if rovers.slips:
+                raise HopperError("eval.stop_rule=fixed_point needs deterministic moves (env.slip=0)")
+            gamma = learners.gamma
+            self.upper = [untried_bound(e.rewards, j.cfg.agent, e.terrain, gamma) for e, j in zip(rovers.envs, jobs,
+                                                                                                    strict=True)]
+        if bool(rovers.random_start.any()):  # a fresh start's first episodes start anywhere too
+            first = torch.stack([torch.rand(n, generator=g) for g in self.generators])
+            rovers.state = rovers.draw_start(first)
+        # each agent's first rover's cells in its current episode (local indices), for recorded
+        # trajectories: one indexed write per step instead of K Python appends
         self.history = torch.zeros(int(rovers.max_steps.max()) + 1, self.k, dtype=torch.int64)
-        self.history[0] = rovers.state - rovers.offset
+        self.history[0] = rovers.state[:, 0] - rovers.offset
         self.t0 = time.perf_counter()
         self.wall = 0.0
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0
 
+    def running(self) -> bool:
+        """Whether any agent is still training (not stopped by its stopping rule)."""
+        return any(log.summary is None for log in self.logs)
+
     # -- checkpoints --------------------------------------------------------------------------------
     def agent_state(self, k: int) -> dict:
         """What agent k's resume needs beyond its networks: its slice of every piece of run state,
         as tensors and plain containers (a checkpoint is data: ``torch.load(weights_only=True)``)."""
         rv, log = self.rovers, self.logs[k]
-        mid_block = self.frames % BLOCK_FRAMES != 0 and self.block is not None
+        step = self.frames // self.n
+        mid_block = step % BLOCK_FRAMES != 0 and self.block is not None
         return {
             "engine": ENGINE, "frames": self.frames, "resumes": log.resumes, "elapsed": self.elapsed(),
             "group": {"size": self.k, "index": k, "members": [str(j.run_dir) for j in self.jobs]},
             "learner": self.learners.state_of(k),
-            "rover": {"cell": int(rv.state[k] - rv.offset[k]), "steps": int(rv.steps[k])},
-            "episode": {"return": float(self.ret[k]), "qtarget": float(self.qtarget[k]),
-                        "loss_mark": float(self.loss_mark[k]), "count_mark": int(self.count_mark[k]),
+            "rovers": {"cells": (rv.state[k] - rv.offset[k]).clone(), "steps": rv.steps[k].clone()},
+            "episode": {"return": self.ret[k].clone(), "qtarget": self.qtarget[k].clone(),
+                        "loss_mark": self.loss_mark[k].clone(), "count_mark": self.count_mark[k].clone(),
                         "history": self.history[:, k].clone()},
+            "tried": None if self.tried is None else self.tried_of(k).clone(),
             # the agent's random stream: its generator, and the block of draws in use (if any)
             "rng": self.generators[k].get_state(), "block": self.block[:, k].clone() if mid_block else None,
             "log": {"episodes": log.episodes, "first_success": log.first_success, "evals": log.convergence.evals,
@@ -612,24 +679,32 @@ class _GroupRun:
             "csv_rows": {"episodes": log.episodes, "evals": len(log.convergence.evals)},
         }
 
+    def tried_of(self, k: int) -> torch.Tensor:
+        """Agent k's slice of :attr:`tried` (a view), ``[cells_k, 4]``."""
+        env, at = self.rovers.envs[k], int(self.rovers.offset[k]) * NUM_ACTIONS
+        return self.tried[at: at + env.terrain.levels.size * NUM_ACTIONS].view(-1, NUM_ACTIONS)
+
     def load_states(self, states: list[dict]) -> None:
         """Put the run back where the agents' checkpoints (:meth:`agent_state`) left it; the learners
         were restored before (:meth:`Learners.load_states`)."""
         rv = self.rovers
         try:
             self.frames = int(states[0]["frames"])
-            rv.state = torch.tensor([s["rover"]["cell"] for s in states]) + rv.offset
-            rv.steps = torch.tensor([s["rover"]["steps"] for s in states])
-            self.ret = torch.tensor([s["episode"]["return"] for s in states], dtype=torch.float32)
-            self.qtarget = torch.tensor([s["episode"]["qtarget"] for s in states], dtype=torch.float32)
-            self.loss_mark = torch.tensor([s["episode"]["loss_mark"] for s in states], dtype=torch.float64)
-            self.count_mark = torch.tensor([s["episode"]["count_mark"] for s in states], dtype=torch.int64)
+            rv.state = torch.stack([s["rovers"]["cells"] for s in states]) + rv.offset[:, None]
+            rv.steps = torch.stack([s["rovers"]["steps"] for s in states])
+            self.ret = torch.stack([s["episode"]["return"] for s in states])
+            self.qtarget = torch.stack([s["episode"]["qtarget"] for s in states])
+            self.loss_mark = torch.stack([s["episode"]["loss_mark"] for s in states])
+            self.count_mark = torch.stack([s["episode"]["count_mark"] for s in states])
             self.history = torch.stack([s["episode"]["history"] for s in states], 1)
+            if self.tried is not None:
+                for k, s in enumerate(states):
+                    self.tried_of(k).copy_(s["tried"])
             for g, s in zip(self.generators, states, strict=True):
                 g.set_state(s["rng"])
-            if self.frames % BLOCK_FRAMES:
+            if (self.frames // self.n) % BLOCK_FRAMES:
                 self.block = torch.stack([s["block"] for s in states], 1)
-                self.block_actions = (self.block[..., 1] * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+                self.block_actions = self.actions_of(self.block)
             for log, s in zip(self.logs, states, strict=True):
                 log.episodes, log.first_success = int(s["log"]["episodes"]), s["log"]["first_success"]
                 log.convergence.evals = list(s["log"]["evals"])
@@ -639,9 +714,11 @@ class _GroupRun:
             raise damaged(self.jobs[0].run_dir / CHECKPOINT, exc) from None
 
     def checkpoint(self, status: str, k: int | None = None, summary: dict | None = None) -> None:
-        """Every agent's (or agent k's) ``checkpoint.pt``, atomically: ``periodic`` and
+        """Every running agent's (or agent k's) ``checkpoint.pt``, atomically: ``periodic`` and
         ``interrupted`` ones hold what a resume restores; a ``finished`` one the summary."""
         for i in range(self.k) if k is None else [k]:
+            if k is None and self.logs[i].summary is not None:
+                continue  # stopped by its rule: its finished checkpoint stays
             job, learner = self.jobs[i], self.learners
             atomic_save({
                 "format": FORMAT, "config": OmegaConf.to_container(job.cfg, resolve=True),
@@ -652,97 +729,127 @@ class _GroupRun:
                 "summary": summary, "resume": None if status == "finished" else self.agent_state(i),
             }, job.run_dir / CHECKPOINT)
 
+    # -- the loop -----------------------------------------------------------------------------------
+    def actions_of(self, block: torch.Tensor) -> torch.Tensor:
+        """The random actions ``[..., K, N]`` a block of draws gives (its second group of N columns)."""
+        return (block[..., self.n: 2 * self.n] * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+
     def draws(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """This frame's uniform draws ``[K, columns]``, each row from its own agent's generator, and
-        the random actions ``[K]`` its second column gives (converted a block at a time)."""
-        t = self.frames % BLOCK_FRAMES
+        """This step's uniform draws ``[K, columns]``, each row from its own agent's generator, and
+        the random actions ``[K, N]`` they give (converted a block at a time)."""
+        t = (self.frames // self.n) % BLOCK_FRAMES
         if t == 0:
             self.block = torch.stack([torch.rand(BLOCK_FRAMES, self.columns, generator=g) for g in self.generators], 1)
-            self.block_actions = (self.block[..., 1] * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+            self.block_actions = self.actions_of(self.block)
         return self.block[t], self.block_actions[t]
 
     def loop(self) -> None:
-        rv, ln = self.rovers, self.learners
+        rv, ln, n = self.rovers, self.learners, self.n
         bar = tqdm(total=self.total * self.k, initial=self.frames * self.k, unit="frame", disable=not self.cfg.progress,
                    dynamic_ncols=True, mininterval=0.5 if sys.stderr.isatty() else 10.0)
-        obs = rv.obs.index_select(0, rv.state)
-        while self.frames < self.total and not self.stop.requested:
+        obs = rv.observe(rv.state)
+        next_eval = (self.frames // self.eval_every + 1) * self.eval_every
+        next_ckpt = (self.frames // self.ckpt_every + 1) * self.ckpt_every if self.ckpt_every else 0
+        learn_at = RANDOM_COLUMNS * n
+        steps = 0
+        # SIGINT/SIGTERM stops the group at the end of a batch
+        while (self.frames < self.total and self.running()
+               and not (self.stop.requested and steps % self.batch_steps == 0)):
             u, random_action = self.draws()
-            action = ln.act(obs, u[:, 0], random_action)
-            nxt, reward, _, success, done, moves = rv.step(action, u[:, self.slip_column:])
-            slot, next_obs, discount = ln.store(moves, action)
-            self.frames += 1
+            action = ln.act(obs, u[:, :n], random_action)
+            slips = u[:, self.slip_column:].reshape(self.k, n, 2) if rv.slips else None
+            nxt, reward, _, success, done, moves = rv.step(action, slips)
+            slot, stored_reward, next_obs, discount = ln.store(moves, action)
+            if self.tried is not None:
+                self.tried[moves.reshape(-1)] = True
+            self.frames += n
+            steps += 1
             y = None
-            learning = len(ln.replay) >= ln.learning_starts
-            if learning and ln.updates_per_frame and self.frames % ln.learn_every == 0:
-                b = ln.batch_size
-                if ln.replay.prioritized:
-                    anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
-                for i in range(ln.updates_per_frame):
-                    out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], slot if i == 0 else None)
-                    y = out if i == 0 else y
-            if learning and ln.eps_per_frame:  # agent.eps_anneal_per=frame: ε stepped once per frame
-                ln.step_eps()
-            if y is None:
-                y = ln.td_target(reward[:, None], next_obs.unsqueeze(1), discount[:, None])
-                y = y.squeeze(1)
+            if steps % self.batch_steps == 0:  # a batch ends: learn
+                learning = len(ln.replay) >= ln.learning_starts
+                if (learning and ln.updates_per_frame
+                        and self.frames // ln.learn_every != (self.frames - self.batch_frames) // ln.learn_every):
+                    b = ln.batch_size
+                    if ln.replay.prioritized:
+                        anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
+                    for i in range(ln.updates_per_frame):
+                        ride = slot if i == 0 and self.rides else None
+                        out = ln.learn(u[:, learn_at + i * b: learn_at + (i + 1) * b], ride)
+                        y = out[:, None] if ride is not None else y
+                if learning and ln.eps_per_frame:  # agent.eps_anneal_per=frame: ε stepped once per frame
+                    ln.step_eps(self.batch_frames)
+            if y is None:  # with several frames per batch: the TD targets before this batch's updates
+                y = ln.td_target(stored_reward, next_obs, discount)
             if self.track(reward, y, nxt, success, done):  # an episode ended: new start cells there
-                rv.state = torch.where(done, rv.draw_start(u[:, 2]), nxt)
+                rv.state = torch.where(done, rv.draw_start(u[:, 2 * n: 3 * n]), nxt)
                 rv.steps = torch.where(done, 0, rv.steps)
-                obs = rv.obs.index_select(0, rv.state)
+                obs = rv.observe(rv.state)
                 if self.recording:
-                    self.history[0] = torch.where(done, rv.state - rv.offset, self.history[0])
-            else:  # the next observation is the next frame's observation
+                    self.history[0] = torch.where(done[:, 0], rv.state[:, 0] - rv.offset, self.history[0])
+            else:  # the next observation is the next step's observation
                 rv.state, obs = nxt, next_obs
-            if self.frames % self.eval_every == 0:
+            if steps % self.batch_steps:
+                continue
+            if self.frames >= next_eval:
+                next_eval = (self.frames // self.eval_every + 1) * self.eval_every
                 self.evaluate()
-            if self.frames % 1000 == 0:
-                bar.update(1000 * self.k)
-            if self.ckpt_every and self.frames % self.ckpt_every == 0 and self.frames < self.total:
+            if self.frames // 1000 != (self.frames - self.batch_frames) // 1000:
+                bar.update(self.k * (self.frames - bar.n // self.k))
+            if self.ckpt_every and self.frames >= next_ckpt and self.frames < self.total:
+                next_ckpt = (self.frames // self.ckpt_every + 1) * self.ckpt_every
                 self.checkpoint("periodic")
         self.wall = time.perf_counter() - self.t0
         bar.close()
 
     def track(self, reward: torch.Tensor, y: torch.Tensor, nxt: torch.Tensor, success: torch.Tensor,
               done: torch.Tensor) -> bool:
-        """Running returns and accumulated Qtargets; a row per finished episode (as EpisodeTracker).
-        Whether any episode ended."""
+        """Running returns and accumulated Qtargets (``[K, N]``); a row per finished episode (as
+        EpisodeTracker: in rover order). Whether any episode ended."""
         self.ret += reward
         self.qtarget += y
+        rv = self.rovers
         if self.recording:
-            self.history[self.rovers.steps, self.agents] = nxt - self.rovers.offset
+            self.history[rv.steps[:, 0], self.agents] = nxt[:, 0] - rv.offset
         if not bool(done.any()):
             return False
         ln, seconds = self.learners, round(time.perf_counter() - self.t0, 3)
-        for k in done.nonzero().flatten().tolist():
+        rows: dict[int, list[dict]] = {}
+        for k, i in done.nonzero().tolist():
             log = self.logs[k]
-            count = ln.updates - int(self.count_mark[k])
-            loss = float(ln.loss_sum[k] - self.loss_mark[k]) / count if count else math.nan
+            if log.summary is not None:  # stopped by its rule: its outputs are final
+                continue
+            count = ln.updates - int(self.count_mark[k, i])
+            loss = float(ln.loss_sum[k] - self.loss_mark[k, i]) / count if count else math.nan
             log.episodes += 1
             row = {"episode": log.episodes, "frames": self.frames, "seconds": seconds,
-                   "steps": int(self.rovers.steps[k]), "return": float(self.ret[k]), "success": int(success[k]),
-                   "epsilon": float(ln.eps[k]), "loss": float(loss), "qtarget": float(self.qtarget[k])}
+                   "steps": int(rv.steps[k, i]), "return": float(self.ret[k, i]), "success": int(success[k, i]),
+                   "epsilon": float(ln.eps[k]), "loss": float(loss), "qtarget": float(self.qtarget[k, i])}
             if row["success"] and log.first_success is None:
                 log.first_success = {"frames": self.frames, "episode": log.episodes, "seconds": seconds}
-            if self.recording:
+            if self.recording and i == 0:  # the first rover's trajectory (EpisodeTracker's rover 0)
                 cells = self.history[: row["steps"] + 1, k].tolist()
                 row["_trajectory"] = [log.job.inputs.terrain.cell(c) for c in cells]
-            log.sinks.episodes([row])
+            rows.setdefault(k, []).append(row)
+        for k, agent_rows in rows.items():
+            self.logs[k].sinks.episodes(agent_rows)
         self.ret[done] = 0.0
         self.qtarget[done] = 0.0
-        self.loss_mark[done] = ln.loss_sum[done]
+        self.loss_mark = torch.where(done, ln.loss_sum[:, None], self.loss_mark)
         self.count_mark[done] = ln.updates
         return True
 
     @torch.no_grad()
     def evaluate(self) -> None:
-        """Every agent's greedy path from one forward pass over all agents' observation tables."""
+        """Every running agent's greedy path from one forward pass over all agents' observation
+        tables; then each agent's stopping rule."""
         q_all = self.learners.net(self.rovers.eval_obs)
         seconds = round(time.perf_counter() - self.t0, 3)
         for k, log in enumerate(self.logs):
+            if log.summary is not None:
+                continue
             env, plan = self.rovers.envs[k], log.job.inputs.plan
             q = q_all[k, : env.observations.shape[0]]
-            greedy = greedy_rollout(q, env, self.learners.gamma)
+            greedy = greedy_rollout(q, env, self.learners.gamma, max_steps=self.eval_cap[k])
             new_values = q.max(-1).values
             start = env.terrain.index(env.terrain.start)
             change = math.inf if log.values is None else float((new_values[start] - log.values[start]).abs())
@@ -754,24 +861,57 @@ class _GroupRun:
                    "value_change": change, "path": json.dumps([list(c) for c in greedy.path])}
             log.convergence.add({**row, "path": greedy.path, "reached": greedy.reached})
             log.sinks.evaluation(row, greedy.path, greedy.reached)
+            if self.should_stop(k, q):
+                self.end_agent(k, stopped_early=True)
 
-    def finish(self) -> list[dict]:
-        if not self.logs[0].convergence.evals or self.logs[0].convergence.evals[-1]["frames"] != self.frames:
-            self.evaluate()
-        wall = max(self.wall, 1e-9)
-        out = []
-        for log in self.logs:
-            j, plan, greedy = log.job, log.job.inputs.plan, log.greedy
-            out.append({
-                "run_name": j.run_name, "terrain": j.inputs.terrain.name, "agent": str(j.cfg.agent.name),
-                "replay": str(j.cfg.replay.kind), "seed": int(j.cfg.seed),
-                "frames": self.frames, "episodes": log.episodes, "updates": self.learners.updates,
-                "wall_seconds": round(wall, 3), "frames_per_second": round(self.frames / wall, 1),
-                "stopped_early": False, "first_success": log.first_success,
-                "converged_episode": log.convergence.converged_episode(),
-                **oracle_scores(greedy, plan),
-                "resumes": log.resumes, "stop_rule": "stable", "fixed_point": None,  # the loop's keys
-                # the group: wall_seconds and frames_per_second above are the group's, per agent
-                "vectorized": {"agents": self.k, "aggregate_frames_per_second": round(self.k * self.frames / wall, 1)},
-            })
-        return out
+    def should_stop(self, k: int, q: torch.Tensor) -> bool:
+        """Agent k's stopping rule (``eval.stop_rule``), after an evaluation. ``stable``: the greedy
+        path (and, with ``eval.value_tol``, the start's value) unchanged for ``eval.stop_when_stable``
+        evaluations (0: never). ``fixed_point``: the greedy path reaches the goal and Q is a Bellman
+        fixed point over every move a path from the start can make, all of them tried
+        (:mod:`hopper_rl.train.stopping`)."""
+        log = self.logs[k]
+        if self.stop_rule == "fixed_point":
+            rv, env = self.rovers, self.rovers.envs[k]
+            cells = env.terrain.levels.size
+            at = int(rv.offset[k])
+            model = TransitionModel.of_moves(rv.next_state[at: at + cells] - at, rv.learning_reward[at: at + cells],
+                                             rv.terminal[at: at + cells])
+            model.tried.copy_(self.tried_of(k))
+            log.fixed_point = model.check(q, self.learners.gamma, env.terrain.index(env.terrain.start), self.upper[k])
+            return bool(log.greedy.reached) and log.fixed_point.holds(self.value_tol)
+        return bool(self.stop_when_stable) and log.convergence.settled_for(self.value_tol) >= self.stop_when_stable
+
+    def end_agent(self, k: int, stopped_early: bool) -> None:
+        """Agent k's run is over (its stopping rule, or the frames): its summary, finished
+        checkpoint and ``summary.json``, written now; the group trains on without it."""
+        log = self.logs[k]
+        wall = max(time.perf_counter() - self.t0 if stopped_early else self.wall, 1e-9)
+        j, plan, greedy = log.job, log.job.inputs.plan, log.greedy
+        log.summary = {
+            "run_name": j.run_name, "terrain": j.inputs.terrain.name, "agent": str(j.cfg.agent.name),
+            "replay": str(j.cfg.replay.kind), "seed": int(j.cfg.seed),
+            "frames": self.frames, "episodes": log.episodes, "updates": self.learners.updates,
+            "wall_seconds": round(wall, 3), "frames_per_second": round(self.frames / wall, 1),
+            "stopped_early": stopped_early, "first_success": log.first_success,
+            "converged_episode": log.convergence.converged_episode(),
+            **oracle_scores(greedy, plan),
+            "resumes": log.resumes,
+            # eval.stop_rule=fixed_point: what the last check found (null for the stable rule)
+            "stop_rule": self.stop_rule, "fixed_point": None if log.fixed_point is None else asdict(log.fixed_point),
+            # the group: wall_seconds and frames_per_second above are the group's, per agent
+            "vectorized": {"agents": self.k, "aggregate_frames_per_second": round(self.k * self.frames / wall, 1)},
+        }
+        self.checkpoint("finished", k, log.summary)
+        write_json(j.run_dir / SUMMARY, log.summary)
+        log.close()
+
+    def finish(self) -> None:
+        """The agents still running at the end of the frames: a last evaluation, and their outputs."""
+        ending = [k for k, log in enumerate(self.logs) if log.summary is None]
+        if ending and (not self.logs[ending[0]].convergence.evals
+                       or self.logs[ending[0]].convergence.evals[-1]["frames"] != self.frames):
+            self.evaluate()  # (its stopping rule may end an agent here too: then stopped early, at the end)
+        for k in ending:
+            if self.logs[k].summary is None:
+                self.end_agent(k, stopped_early=False)

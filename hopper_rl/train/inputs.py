@@ -27,13 +27,13 @@ from hopper_rl.terrain import Terrain, make_terrain
 # (tests/test_run.py checks that they agree).
 START_MODES = ("fixed", "random")  # hopper_env.START_MODES
 REPLAY_KINDS = ("uniform", "prioritized")  # agents.replay.make_replay
-STOP_RULES = ("stable", "fixed_point")  # eval.stop_rule, read by hopper_rl.train.loop.should_stop
+STOP_RULES = ("stable", "fixed_point")  # eval.stop_rule, read by hopper_rl.train.engine
 OPTIMIZER_NAMES = ("adam", "rmsprop", "sgd")  # agents.loss.OPTIMIZERS
 ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
 LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
-EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.loop.Settings and train.engine
+EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.engine
 
 
 def _get(cfg: DictConfig, key: str) -> Any:

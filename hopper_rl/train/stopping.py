@@ -43,10 +43,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 
-from hopper_rl.env.rules import ACTION_DELTAS
+from hopper_rl.agents.learning import learning_rewards
+from hopper_rl.env.rules import ACTION_DELTAS, Rewards
 from hopper_rl.errors import HopperError
 
 
@@ -72,6 +74,17 @@ class TransitionModel:
         self.reward = torch.zeros(cells, actions, dtype=torch.float64)
         self.terminated = torch.zeros(cells, actions, dtype=torch.bool)
         self.contradictions = 0  # observations that disagreed with an earlier one (stochastic moves)
+
+    @classmethod
+    def of_moves(cls, next_state: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> TransitionModel:
+        """A model over deterministic moves whose outcomes (``[cells, actions]`` tables) are known
+        up front, nothing tried yet: the engine then only marks :attr:`tried` (a move's outcome is
+        its table entry, so recording it again could never disagree)."""
+        model = cls(*next_state.shape)
+        model.next_state.copy_(next_state)
+        model.reward.copy_(reward)
+        model.terminated.copy_(terminated)
+        return model
 
     def observe(self, state: torch.Tensor, action: torch.Tensor, next_state: torch.Tensor,
                 reward: torch.Tensor, terminated: torch.Tensor) -> None:
@@ -174,6 +187,20 @@ class TransitionModel:
         for key in ("tried", "next_state", "reward", "terminated"):
             getattr(self, key).copy_(state[key])
         self.contradictions = int(state["contradictions"])
+
+
+def untried_bound(rewards: Rewards, agent: Any, terrain: Any, gamma: float) -> torch.Tensor | None:
+    """Upper bounds on Q* of moves not yet tried (:func:`optimistic_q`), from the reward the agent
+    learns from (``agent.learning_reward``, else the environment's ``rewards``); None where no such
+    bound holds (γ < 1, or a move that costs nothing): then the fixed-point rule waits until every
+    reachable move has been tried."""
+    rewards = learning_rewards(rewards, agent) or rewards
+    step = max(rewards.walk, rewards.roll, rewards.hop)
+    if gamma != 1.0 or not step < 0:
+        return None
+    if terrain.cost_scale is not None:  # gravity-scaled costs: the cheapest move is on the weakest gravity
+        step *= float(np.min(terrain.cost_scale))
+    return optimistic_q(terrain.height, terrain.width, terrain.goal, step, rewards.goal)
 
 
 def optimistic_q(height: int, width: int, goal: tuple[int, int], step_reward: float,

@@ -225,14 +225,14 @@ def _run_group(jobs: list) -> tuple:
     import torch
 
     from hopper_rl.errors import HopperError
-    from hopper_rl.train.engine import GroupInterrupted, train_group
+    from hopper_rl.train.engine import TrainingInterrupted, train_group
 
     torch.set_num_threads(int(jobs[0].cfg.threads))
     try:
         return "ok", train_group(jobs)
     except HopperError as exc:
         return "error", str(exc)
-    except GroupInterrupted as exc:
+    except TrainingInterrupted as exc:
         return "interrupted", exc.exit_code, str(exc)
     except KeyboardInterrupt:  # a second signal: stop at once
         return "interrupted", 128 + signal.SIGINT, "interrupted"
