@@ -11,9 +11,11 @@ gamma: 0.9
 hidden: [15, 15]          # fully connected layers of 15 ReLU units
 layers_per_levels: null   # k: max(1, ceil(height levels / k)) layers of hidden[0] units instead (§3); null: hidden
 activation: relu
+weight_init: torch        # torch: PyTorch's nn.Linear default | tutorial: the DQN tutorial's N(0, 0.3) weights, 0.1 biases
 bias: true                # bias in the output layer
 table: false              # a Q table instead of a network (needs env.observation=index)
 table_init: 0.0           # its initial Q-values
+terminal_mask: true       # TD target r + γ (1 - terminated) Q_target(s', a*); false: no (1 - done), as Eqs. 10-13 print it and the tutorial codes it
 loss: l2
 loss_reduction: mean      # mean | sum over the minibatch
 dedup_weights: false      # weight transitions by 1 / copies of their (cell, action) in the minibatch

@@ -6,6 +6,9 @@ beta: 0.4                 # importance-sampling exponent at the start ...
 beta_end: 1.0             # ... annealed linearly to this ...
 beta_anneal_frames: null  # ... over this many frames (null: the whole run)
 eps: 1.0e-6               # added to |TD error| so no transition has zero priority
+priority_clip: null       # cap on |TD error| + eps before the power (the DQN tutorial: 1, its abs_err_upper); null: none
+beta_increment: null      # β + this per minibatch drawn, up to beta_end (the tutorial: 0.001); null: linear in frames as above
+new_priority: seen        # a new transition's priority: seen (TorchRL's: the largest |TD error| ever set) | tree (the tutorial's: the largest now in the memory)
 sampling: independent     # independent: TorchRL's B draws on [0, total) | segments: Eq. 17, one draw per equal priority segment
 samplers:                 # the sampler each replay.sampling builds: TorchRL has no segment (stratified) PER sampler, so that one is ours
   independent: torchrl.data.replay_buffers.PrioritizedSampler

@@ -19,7 +19,9 @@ from torchrl.data.replay_buffers.samplers import Sampler
 
 from hopper_rl.errors import HopperError
 
-__all__ = ["BatchedPrioritizedSampler"]
+__all__ = ["NEW_PRIORITIES", "BatchedPrioritizedSampler"]
+
+NEW_PRIORITIES = ("seen", "tree")  # replay.new_priority
 
 
 class BatchedPrioritizedSampler(Sampler):
@@ -36,14 +38,28 @@ class BatchedPrioritizedSampler(Sampler):
     block's cumulative priorities: two ``searchsorted`` per minibatch for all K agents. Sums are
     float64 so the search meets float32 rounding only at the very last ulp; an index that lands
     past the written entries (an all-zero tail) is clamped back to the last written one, as
-    TorchRL steps back over zero-priority leaves."""
+    TorchRL steps back over zero-priority leaves.
+
+    Two readings of the public DQN tutorial's PER (``experiments/screens/tutorial.md``), off by
+    default: ``clip`` caps ``p + eps`` before the power, stored ``min(p + eps, clip) ** alpha``
+    (its ``abs_err_upper = 1``); ``new_priority="tree"`` gives a new entry the largest priority
+    stored in the agent's memory now (which falls when high priorities are updated down), where
+    ``"seen"`` (TorchRL's) gives the largest raw priority ever set. Both memories start a new entry
+    at ``1`` before any update."""
 
     def __init__(self, num_agents: int, capacity: int, alpha: float, beta: float, eps: float = 1e-8,
-                 block: int = 32, generators: list[torch.Generator] | None = None) -> None:
+                 block: int = 32, generators: list[torch.Generator] | None = None, clip: float | None = None,
+                 new_priority: str = "seen") -> None:
         if alpha < 0 or beta < 0:
             raise HopperError(f"replay.alpha and replay.beta must be >= 0, got {alpha}, {beta}")
+        if clip is not None and not clip > 0:
+            raise HopperError(f"replay.priority_clip must be > 0 or null, got {clip}")
+        if new_priority not in NEW_PRIORITIES:
+            raise HopperError(f"replay.new_priority must be one of {NEW_PRIORITIES}, got {new_priority!r}")
         self.num_agents, self.capacity = int(num_agents), int(capacity)
         self.alpha, self.beta, self.eps = float(alpha), float(beta), float(eps)
+        self.clip = None if clip is None else float(clip)
+        self.tree_max = new_priority == "tree"  # then block maxima are kept too (one more reduction per refresh)
         self.block = int(block)
         self.blocks = -(-self.capacity // self.block)
         self.generators = generators
@@ -55,17 +71,21 @@ class BatchedPrioritizedSampler(Sampler):
         self.priority = torch.zeros(k, self.blocks * self.block, dtype=torch.float64)
         self.block_sum = torch.zeros(k, self.blocks, dtype=torch.float64)
         self.block_min = torch.full((k, self.blocks), torch.inf, dtype=torch.float64)
+        if self.tree_max:
+            self.block_max = torch.zeros(k, self.blocks, dtype=torch.float64)
         self.max_priority = torch.ones(k, dtype=torch.float64)  # raw; TorchRL's default before any update
         self.rows = torch.arange(k)
         self.first_block = self.rows[:, None] * self.blocks  # agent k's blocks start here in the flat view
         self.inf = torch.tensor(torch.inf, dtype=torch.float64)  # a tensor: no scalar wrapping per call
 
+    def _state_keys(self) -> tuple[str, ...]:
+        return ("priority", "block_sum", "block_min", "max_priority") + (("block_max",) if self.tree_max else ())
+
     def state_dict(self) -> dict[str, Any]:
-        return {"priority": self.priority.clone(), "block_sum": self.block_sum.clone(),
-                "block_min": self.block_min.clone(), "max_priority": self.max_priority.clone()}
+        return {key: getattr(self, key).clone() for key in self._state_keys()}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        for key in ("priority", "block_sum", "block_min", "max_priority"):
+        for key in self._state_keys():
             getattr(self, key).copy_(state_dict[key])
 
     def dumps(self, path: Any) -> None:
@@ -77,6 +97,20 @@ class BatchedPrioritizedSampler(Sampler):
     @property
     def default_priority(self) -> torch.Tensor:
         return self.max_priority
+
+    def stored(self, raw: torch.Tensor) -> torch.Tensor:
+        """What the memory holds for raw priorities ``raw``: ``(raw + eps) ** alpha``, with ``clip``
+        ``min(raw + eps, clip) ** alpha``."""
+        p = raw + self.eps
+        return (p if self.clip is None else p.clamp(max=self.clip)).pow(self.alpha)
+
+    def new_entry(self) -> torch.Tensor:
+        """The stored priority ``[K]`` of a new transition: from the largest raw priority seen
+        (``seen``), or the largest stored now (``tree``; from the raw default before any entry)."""
+        if self.tree_max:
+            now = self.block_max.amax(1)
+            return torch.where(now > 0, now, self.stored(self.max_priority))
+        return self.stored(self.default_priority)
 
     # -- writes ----------------------------------------------------------------------------------
     def _blocks_of(self, blk: torch.Tensor) -> torch.Tensor:
@@ -93,14 +127,20 @@ class BatchedPrioritizedSampler(Sampler):
         # duplicate blocks in a row get the same value, so the scatter order does not matter
         self.block_sum.scatter_(1, blk, rows.sum(-1))
         self.block_min.scatter_(1, blk, written.amin(-1))
+        if self.tree_max:
+            self.block_max.scatter_(1, blk, rows.amax(-1))
 
     def extend(self, index: int) -> None:
-        """A new transition at slot ``index`` of every agent's memory: the default priority."""
-        self.priority[:, index] = (self.default_priority + self.eps).pow(self.alpha)
+        """A new transition at slot ``index`` of every agent's memory: the default priority
+        (:meth:`new_entry`; ``tree``: over the memory before the slot is overwritten, as the
+        tutorial's ``Memory.store``)."""
+        self.priority[:, index] = self.new_entry()
         b = index // self.block
         rows = self.priority[:, b * self.block: (b + 1) * self.block]
         self.block_sum[:, b] = rows.sum(-1)
         self.block_min[:, b] = torch.where(rows > 0, rows, self.inf).amin(-1)
+        if self.tree_max:
+            self.block_max[:, b] = rows.amax(-1)
 
     def update_priority(self, index: torch.Tensor, priority: torch.Tensor, *, storage: Any = None,
                         then_extend: int | None = None) -> None:
@@ -109,9 +149,13 @@ class BatchedPrioritizedSampler(Sampler):
         largest raw priority after this update, at that slot), in the same block refresh."""
         priority = priority.detach().to(torch.float64)
         self.max_priority = torch.maximum(self.max_priority, priority.amax(1))
-        self.priority.scatter_(1, index, (priority + self.eps).pow(self.alpha))
+        self.priority.scatter_(1, index, self.stored(priority))
+        if then_extend is not None and self.tree_max:  # the new entry reads the refreshed block maxima
+            self._refresh(index)
+            self.extend(then_extend)
+            return
         if then_extend is not None:  # after the scatter: a slot both sampled and next written ends as extend leaves it
-            self.priority[:, then_extend] = (self.max_priority + self.eps).pow(self.alpha)
+            self.priority[:, then_extend] = self.new_entry()
             index = torch.cat([index, index.new_full((self.num_agents, 1), then_extend)], 1)
         self._refresh(index)
 

@@ -158,6 +158,16 @@ def make_optimizer(agent: Any, loss: DQNLoss) -> torch.optim.Optimizer:
     return optimizer
 
 
+def discounts(gamma: float, terminal: torch.Tensor, terminal_mask: bool = True) -> torch.Tensor:
+    """The discount of each move in the TD target ``r + discount * Q_target(s', a*)``:
+    ``γ (1 - terminal)`` (``agent.terminal_mask=true``, DQN's and TorchRL's), or ``γ`` on every move,
+    terminal ones included (``false``: Eqs. 10-13 as printed and the DQN tutorial's code, which
+    stores no done flag: ``experiments/screens/tutorial.md``); ``terminal`` is a bool tensor."""
+    if not terminal_mask:
+        return torch.full(terminal.shape, float(gamma))
+    return float(gamma) * (1.0 - terminal.float())
+
+
 class TargetValues:
     """TD targets ``y = r + γ (1 - terminated) Q_target(s', a*)`` of collected transitions, with
     ``a*`` the target net's argmax (or the evaluation net's, for Double DQN), as ``DQNLoss``

@@ -1,6 +1,6 @@
 """Q networks (§3.2, Fig. 5-7): fully connected ReLU layers, plain or with a dueling head.
 
-Two readings the paper leaves open are options (defaults: today's networks):
+Three readings the paper leaves open are options (defaults: today's networks):
 
 - ``agent.dueling_form``: ``mean`` (default) is TorchRL's ``DuelingMlpDQNet``,
   ``Q = V + A - mean_a(A)``; ``paper`` is Eqs. 14-15 as printed, ``Q = V + A``
@@ -11,6 +11,10 @@ Two readings the paper leaves open are options (defaults: today's networks):
   ``max(1, ceil(levels / k))`` hidden layers of ``agent.hidden[0]`` units (15 for the paper), where
   ``levels`` is the number of height levels the map spans, ``max - min + 1``
   (:func:`count_height_levels`).
+- ``agent.weight_init``: ``torch`` (default) keeps PyTorch's own initialisation of ``nn.Linear``
+  (Kaiming-uniform weights, uniform biases, both scaled by ``1/sqrt(fan_in)``); ``tutorial`` is the
+  public DQN tutorial's (``experiments/screens/tutorial.md``): every weight ``N(0, 0.3)``, every
+  bias ``0.1``, in every layer and head (:func:`tutorial_init`).
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ from hopper_rl.errors import HopperError
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 DUELING_FORMS = ("mean", "paper")
+WEIGHT_INITS = ("torch", "tutorial")
+TUTORIAL_WEIGHT_STD, TUTORIAL_BIAS = 0.3, 0.1  # tf.random_normal_initializer(0., 0.3), tf.constant_initializer(0.1)
 
 
 class PaperDuelingMlpDQNet(DuelingMlpDQNet):
@@ -79,8 +85,33 @@ class QTable(nn.Module):
         return self.q[obs.squeeze(-1).long()]
 
 
+@torch.no_grad()
+def tutorial_init(net: nn.Module) -> nn.Module:
+    """The DQN tutorial's initialisation, in place: every ``nn.Linear`` weight drawn from
+    ``N(0, 0.3)`` and every bias set to ``0.1`` (from torch's global generator, so a seed fixes it)."""
+    for module in net.modules():
+        if isinstance(module, nn.Linear):
+            nn.init.normal_(module.weight, 0.0, TUTORIAL_WEIGHT_STD)
+            if module.bias is not None:
+                nn.init.constant_(module.bias, TUTORIAL_BIAS)
+    return net
+
+
 def make_qnet(agent: Any, obs_dim: int, num_states: int | None = None,
               height_levels: int | None = None) -> nn.Module:
+    """``obs_dim`` -> 4 Q-values, initialised as ``agent.weight_init`` says (:func:`tutorial_init`
+    for ``tutorial``); see :func:`_make_qnet` for the architecture."""
+    init = str(agent.get("weight_init", "torch"))
+    if init not in WEIGHT_INITS:
+        raise HopperError(f"agent.weight_init must be one of {WEIGHT_INITS}, got {init!r}")
+    if init != "torch" and agent.get("table", False):
+        raise HopperError("agent.weight_init=tutorial is for networks; a Q table starts at agent.table_init")
+    net = _make_qnet(agent, obs_dim, num_states, height_levels)
+    return tutorial_init(net) if init == "tutorial" else net
+
+
+def _make_qnet(agent: Any, obs_dim: int, num_states: int | None = None,
+               height_levels: int | None = None) -> nn.Module:
     """``obs_dim`` -> 4 Q-values. ``agent.dueling`` uses TorchRL's ``DuelingMlpDQNet`` (separate
     value and advantage streams, Q = V + A - mean(A); ``agent.dueling_form=paper``: Q = V + A) with
     the paper's layer sizes instead of its wide ELU defaults. ``height_levels`` (the map's, see

@@ -62,10 +62,22 @@ def is_prioritized(buffer: TensorDictReplayBuffer) -> bool:
     return isinstance(buffer.sampler, PrioritizedSampler)
 
 
-def anneal_beta(buffer: TensorDictReplayBuffer, replay: Any, frames: int, total_frames: int) -> float:
-    """Linear β schedule for importance-sampling weights: ``beta`` -> ``beta_end``."""
-    horizon = replay.beta_anneal_frames or total_frames
-    frac = min(1.0, frames / max(1, int(horizon)))
-    beta = float(replay.beta) + frac * (float(replay.beta_end) - float(replay.beta))
+def anneal_beta(buffer: Any, replay: Any, frames: int, total_frames: int, samples: int | None = None) -> float:
+    """The β of importance-sampling weights, set on ``buffer.sampler`` and returned.
+
+    Linear in frames, ``beta`` -> ``beta_end`` over ``beta_anneal_frames`` (or the whole run); or,
+    with ``replay.beta_increment`` set, the DQN tutorial's schedule in minibatches: ``beta`` plus
+    ``beta_increment`` per minibatch drawn, this one included (``samples`` of them), up to
+    ``beta_end`` (its ``Memory.sample`` raises β by 0.001 before each draw, up to 1:
+    ``experiments/screens/tutorial.md``)."""
+    increment = getattr(replay, "beta_increment", None)
+    if increment is not None:
+        if samples is None:
+            raise HopperError("replay.beta_increment needs the number of minibatches drawn (anneal_beta(samples=...))")
+        beta = min(float(replay.beta_end), float(replay.beta) + float(increment) * int(samples))
+    else:
+        horizon = replay.beta_anneal_frames or total_frames
+        frac = min(1.0, frames / max(1, int(horizon)))
+        beta = float(replay.beta) + frac * (float(replay.beta_end) - float(replay.beta))
     buffer.sampler.beta = beta
     return beta

@@ -71,7 +71,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from hopper_rl.agents import anneal_beta, make_actor, make_loss, make_optimizer, make_qnet
+from hopper_rl.agents import anneal_beta, discounts, make_actor, make_loss, make_optimizer, make_qnet
 from hopper_rl.agents.batched import BatchedPrioritizedSampler
 from hopper_rl.agents.group import BatchedUniformSampler, GroupReplayBuffer, StackedQNet, TransitionFields
 from hopper_rl.agents.networks import count_height_levels
@@ -332,7 +332,8 @@ class Learners:
         if r.kind == "prioritized":  # replay.sampling: TorchRL's independent draws, or Eq. 17's segments
             segments = r.get("sampling", "independent") == "segments"
             kind = BatchedSegmentSampler if segments else BatchedPrioritizedSampler
-            sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
+            sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps), clip=r.get("priority_clip"),
+                           new_priority=str(r.get("new_priority", "seen")))
         else:
             sampler = BatchedUniformSampler()
         self.fields = TransitionFields(obs_dim)
@@ -340,7 +341,8 @@ class Learners:
         # every move's replay row (cell * 4 + action, Rovers' flat order), so storing a frame is one
         # look-up and one write instead of a write per field (size: 4 rows per cell, small beside
         # the replay memory's capacity rows)
-        discount = self.gamma * (1.0 - rovers.flat_terminal.float())  # TD target: r + discount * Q_target(s', a*)
+        # TD target: r + discount * Q_target(s', a*); agent.terminal_mask=false: γ on terminal moves too
+        discount = discounts(self.gamma, rovers.flat_terminal, bool(a.get("terminal_mask", True)))
         self.transitions = self.fields.rows(
             rovers.obs.repeat_interleave(NUM_ACTIONS, 0), torch.arange(NUM_ACTIONS).repeat(len(rovers.obs)),
             rovers.flat_reward, rovers.obs[rovers.flat_next], discount)
@@ -567,7 +569,7 @@ class _GroupRun:
         # the β schedule's settings read once: an OmegaConf attribute read per frame costs more than the
         # schedule itself
         self.beta_schedule = SimpleNamespace(**{key: cfg.replay.get(key) for key in
-                                                ("beta", "beta_end", "beta_anneal_frames")})
+                                                ("beta", "beta_end", "beta_anneal_frames", "beta_increment")})
         self.generators = [torch.Generator().manual_seed(int(j.cfg.seed)) for j in jobs]
         self.columns = RANDOM_COLUMNS + learners.batch_size * learners.updates_per_frame
         # env.slip's two draws per frame come last, so runs without slip keep their draws (and results)
@@ -676,9 +678,9 @@ class _GroupRun:
             learning = len(ln.replay) >= ln.learning_starts
             if learning and ln.updates_per_frame and self.frames % ln.learn_every == 0:
                 b = ln.batch_size
-                if ln.replay.prioritized:
-                    anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
                 for i in range(ln.updates_per_frame):
+                    if ln.replay.prioritized:  # per minibatch: replay.beta_increment counts them
+                        anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total, samples=ln.updates + 1)
                     out = ln.learn(u[:, RANDOM_COLUMNS + i * b: RANDOM_COLUMNS + (i + 1) * b], slot if i == 0 else None)
                     y = out if i == 0 else y
             if learning and ln.eps_per_frame:  # agent.eps_anneal_per=frame: ε stepped once per frame

@@ -34,6 +34,12 @@ LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
 EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.loop.Settings and train.engine
+WEIGHT_INITS = ("torch", "tutorial")  # agents.networks.WEIGHT_INITS
+NEW_PRIORITIES = ("seen", "tree")  # agents.batched.NEW_PRIORITIES
+# The DQN tutorial's readings (experiments/screens/tutorial.md) that only the engine runs, with their
+# defaults: the single-seed loop refuses any other value (engine_only).
+ENGINE_ONLY = {"agent.terminal_mask": True, "replay.priority_clip": None, "replay.beta_increment": None,
+               "replay.new_priority": "seen"}
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
@@ -141,7 +147,43 @@ def validate(cfg: DictConfig) -> None:
         if not 0 <= alpha <= 1 or beta < 0:
             raise HopperError(f"replay.alpha must be in [0, 1] and replay.beta >= 0, got {alpha}, {beta}")
     validate_agent(cfg, sizes)
+    validate_tutorial(cfg)
     validate_nodes(cfg)
+
+
+def validate_tutorial(cfg: DictConfig) -> None:
+    """The DQN tutorial's readings (``agent.weight_init``, ``agent.terminal_mask``,
+    ``replay.priority_clip``, ``replay.beta_increment``, ``replay.new_priority``)."""
+    init = _get(cfg, "agent.weight_init")
+    if init is not None and init not in WEIGHT_INITS:
+        raise HopperError(f"agent.weight_init must be one of {WEIGHT_INITS}, got {init!r}")
+    if init == "tutorial" and _get(cfg, "agent.table"):
+        raise HopperError("agent.weight_init=tutorial is for networks; a Q table starts at agent.table_init")
+    mask = _get(cfg, "agent.terminal_mask")
+    if mask is not None and not isinstance(mask, bool):
+        raise HopperError(f"agent.terminal_mask must be true or false, got {mask!r}")
+    per = {key: _get(cfg, key) for key in ("replay.priority_clip", "replay.beta_increment", "replay.new_priority")}
+    if _get(cfg, "replay.kind") != "prioritized":
+        for key, value in per.items():
+            if value is not None and value != ENGINE_ONLY[key]:
+                raise HopperError(f"{key}={value} needs replay=prioritized")
+        return
+    for key in ("replay.priority_clip", "replay.beta_increment"):
+        if per[key] is not None and not _number(cfg, key) > 0:
+            raise HopperError(f"{key} must be > 0 or null, got {per[key]}")
+    if per["replay.new_priority"] is not None and per["replay.new_priority"] not in NEW_PRIORITIES:
+        raise HopperError(f"replay.new_priority must be one of {NEW_PRIORITIES}, got {per['replay.new_priority']!r}")
+
+
+def engine_only(cfg: DictConfig) -> list[str]:
+    """The settings of ``cfg`` that only the training engine runs (:data:`ENGINE_ONLY` away from their
+    defaults), as ``key=value``: the single-seed loop refuses them rather than ignore them."""
+    out = []
+    for key, default in ENGINE_ONLY.items():
+        value = _get(cfg, key)
+        if value is not None and value != default:
+            out.append(f"{key}={str(value).lower() if isinstance(value, bool) else value}")  # as typed
+    return out
 
 
 def validate_nodes(cfg: DictConfig) -> None:

@@ -59,7 +59,7 @@ from hopper_rl.train.checkpoint import (
 )
 from hopper_rl.train.checkpoint import previous_run as read_previous_run
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout, oracle_scores
-from hopper_rl.train.inputs import Inputs, prepare, validate
+from hopper_rl.train.inputs import Inputs, engine_only, prepare, validate
 from hopper_rl.train.interrupt import StopOnSignal
 from hopper_rl.train.sinks import EPISODES_CSV, EVALS_CSV, Sinks, check_csv_rows
 from hopper_rl.train.state import RunState
@@ -388,6 +388,9 @@ def train(cfg: DictConfig, run_dir: Path, run_name: str = "run", inputs: Inputs 
     already. With ``resume=true`` it continues the run in ``run_dir`` (see the module docstring);
     on SIGINT/SIGTERM it raises :class:`TrainingInterrupted` after writing a checkpoint."""
     inputs = inputs or prepare(cfg)
+    if engine_only(cfg):  # readings this loop does not run: refused by name, never ignored
+        raise HopperError(f"the single-seed loop does not support {', '.join(engine_only(cfg))}; "
+                          "train with the engine (hopper_rl.train.engine)")
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt = previous_run(cfg, run_dir, inputs)
     if ckpt is not None and ckpt.get("status", "finished") == "finished":
