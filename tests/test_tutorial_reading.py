@@ -297,6 +297,7 @@ def test_the_preset_sets_every_choice_of_the_tutorial_reading_and_the_engine_run
     assert (a.torchrl.optimizer.rmsprop.alpha, a.torchrl.optimizer.rmsprop.eps) == (0.9, 1e-10)
     assert (r.kind, r.priority_clip, r.eps, r.beta, r.beta_increment, r.beta_end, r.new_priority, r.alpha) == (
         "prioritized", 1.0, 0.01, 0.4, 0.001, 1.0, "tree", 0.6)
+    assert r.sampling == "segments"
     assert cfg.env.observation == "relative"
     # Table 2's values stay: the tutorial supplies the choices Table 2 does not state
     assert (a.gamma, a.lr, a.batch_size, r.size, a.target_update_interval, a.eps_anneal_steps) == (

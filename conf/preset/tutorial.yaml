@@ -17,7 +17,8 @@ agent:
   terminal_mask: false      # q_target = reward + gamma * max(q_next): no done flag is even stored
   torchrl:
     optimizer:
-      rmsprop:              # tf.train.RMSPropOptimizer(lr): TF1's defaults decay 0.9, epsilon 1e-10
+      rmsprop:              # tf.train.RMSPropOptimizer(lr): TF1's defaults decay 0.9, epsilon 1e-10 (fields of
+                            # TorchRL's RMSprop node that conf/ leaves at torch's 0.99, 1e-8)
         alpha: 0.9
         eps: 1.0e-10
 
@@ -29,6 +30,7 @@ replay:                     # 5.2's Memory: epsilon 0.01, alpha 0.6, beta 0.4 (+
   beta_increment: 0.001
   priority_clip: 1.0
   new_priority: tree        # Memory.store: max(p) over the tree's leaves
+  sampling: segments        # Memory.sample: one draw in each of n equal segments of the total priority (Eq. 17)
 
 env:
   observation: relative     # maze_env.py: (agent's corner - target's corner) / (MAZE_H * UNIT)
