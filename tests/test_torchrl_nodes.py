@@ -55,8 +55,10 @@ def test_the_replay_nodes_are_torchrl_configstore_nodes(overrides, options):
 @pytest.mark.parametrize("agent", ["dqn", "double_dueling", "fast"])
 def test_the_agent_nodes_are_torchrl_configstore_nodes(agent):
     nodes = compose_cfg(f"agent={agent}").agent.torchrl
-    assert {name: option_for("optimizer", node._target_) for name, node in nodes.optimizer.items()} == {
-        "rmsprop": "rmsprop", "adam": "adam", "sgd": "sgd"}
+    assert {name: option_for("optimizer", node._target_) for name, node in nodes.optimizer.items()
+            if name != "rmsprop_tf1"} == {"rmsprop": "rmsprop", "adam": "adam", "sgd": "sgd"}
+    # TF1's RMSProp (ours: TorchRL has no node for it) takes optimizer/rmsprop's fields
+    assert set(nodes.optimizer.rmsprop_tf1) - {"_target_"} <= set(registered("optimizer", "rmsprop"))
     # the target updater takes target_net_updater/hard's fields, built by TorchRL's HardUpdate subclass
     assert set(nodes.target_net_updater) - {"_target_"} <= set(registered("target_net_updater", "hard"))
     assert issubclass(hydra.utils.get_class(nodes.target_net_updater._target_), HardUpdate)

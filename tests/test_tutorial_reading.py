@@ -294,7 +294,8 @@ def test_the_preset_sets_every_choice_of_the_tutorial_reading_and_the_engine_run
     a, r = cfg.agent, cfg.replay
     assert (a.learn_every, a.learning_starts, a.eps_anneal_per) == (5, 200, "update")
     assert (a.weight_init, a.terminal_mask) == ("tutorial", False)
-    assert (a.torchrl.optimizer.rmsprop.alpha, a.torchrl.optimizer.rmsprop.eps) == (0.9, 1e-10)
+    assert a.optimizer == "rmsprop_tf1"
+    assert (a.torchrl.optimizer.rmsprop_tf1.alpha, a.torchrl.optimizer.rmsprop_tf1.eps) == (0.9, 1e-10)
     assert (r.kind, r.priority_clip, r.eps, r.beta, r.beta_increment, r.beta_end, r.new_priority, r.alpha) == (
         "prioritized", 1.0, 0.01, 0.4, 0.001, 1.0, "tree", 0.6)
     assert r.sampling == "segments"
@@ -307,3 +308,61 @@ def test_the_preset_sets_every_choice_of_the_tutorial_reading_and_the_engine_run
     assert summary["updates"] == 161
     optim = torch.load(tmp_path / "checkpoint.pt", weights_only=True)["optimizer"]
     assert optim["param_groups"][0]["alpha"] == 0.9 and optim["param_groups"][0]["eps"] == 1e-10
+    assert all(float(s["step"]) == 161 for s in optim["state"].values())  # TF1RMSprop's state, per layer
+
+
+# -- agent.optimizer=rmsprop_tf1 --------------------------------------------------------------------------
+def _quadratic_steps(opt_of, steps: int = 30) -> list[torch.Tensor]:
+    p = nn.Parameter(torch.tensor([1.0, -2.0, 0.01], dtype=torch.float64))
+    opt = opt_of([p])
+    out = []
+    for t in range(steps):
+        opt.zero_grad()
+        (((p - 0.5) ** 2) * torch.tensor([1.0, 3.0, 100.0 * (t % 3)], dtype=torch.float64)).sum().backward()
+        opt.step()
+        out.append(p.detach().clone())
+    return out
+
+
+def test_tf1_rmsprop_follows_tf1s_update_with_the_mean_square_from_one():
+    from hopper_rl.agents.tf1_rmsprop import TF1RMSprop
+
+    got = _quadratic_steps(lambda ps: TF1RMSprop(ps, lr=0.01))
+    # TF1's ApplyRMSProp, by hand: ms <- 0.9 ms + 0.1 g², p <- p - lr g / sqrt(ms + 1e-10), ms from 1
+    p, ms = [1.0, -2.0, 0.01], [1.0, 1.0, 1.0]
+    for t, step in enumerate(got):
+        scale = [1.0, 3.0, 100.0 * (t % 3)]
+        for i in range(3):
+            g = 2 * scale[i] * (p[i] - 0.5)
+            ms[i] = 0.9 * ms[i] + 0.1 * g * g
+            p[i] -= 0.01 * g / (ms[i] + 1e-10) ** 0.5
+        assert step.tolist() == pytest.approx(p, rel=1e-12, abs=1e-15)
+    # the first step is ~lr g, where torch's RMSprop at the same decay takes ~lr sign(g) / sqrt(0.1)
+    torch_first = _quadratic_steps(lambda ps: torch.optim.RMSprop(ps, lr=0.01, alpha=0.9, eps=1e-10), 1)[0]
+    assert abs(1.0 - float(got[0][0])) == pytest.approx(0.01 * 1.0 / (0.9 + 0.1) ** 0.5, rel=1e-9)
+    assert abs(1.0 - float(torch_first[0])) == pytest.approx(0.01 / 0.1 ** 0.5, rel=1e-6)
+
+
+def test_tf1_rmsprop_is_torchs_rmsprop_started_from_a_mean_square_of_one_when_eps_is_zero():
+    from hopper_rl.agents.tf1_rmsprop import TF1RMSprop
+
+    def torch_from_ones(params):
+        opt = torch.optim.RMSprop(params, lr=0.01, alpha=0.9, eps=0.0, foreach=False)
+        start = {"step": torch.tensor(0.0), "square_avg": torch.ones(3, dtype=torch.float64)}
+        opt.load_state_dict({"state": {0: start}, "param_groups": opt.state_dict()["param_groups"]})
+        return opt
+
+    ours = _quadratic_steps(lambda ps: TF1RMSprop(ps, lr=0.01, eps=0.0))
+    reference = _quadratic_steps(torch_from_ones)
+    for a, b in zip(ours, reference, strict=True):
+        assert torch.allclose(a, b, rtol=1e-12, atol=0)
+
+
+def test_tf1_rmsprop_refuses_what_it_does_not_do():
+    from hopper_rl.agents.tf1_rmsprop import TF1RMSprop
+
+    p = [nn.Parameter(torch.zeros(2))]
+    with pytest.raises(HopperError, match="rmsprop_tf1 does not support momentum, centered"):
+        TF1RMSprop(p, momentum=0.9, centered=True)
+    with pytest.raises(HopperError, match="needs lr > 0, 0 <= alpha < 1"):
+        TF1RMSprop(p, alpha=1.0)

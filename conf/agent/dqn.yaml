@@ -19,7 +19,7 @@ terminal_mask: true       # TD target r + γ (1 - terminated) Q_target(s', a*); 
 loss: l2
 loss_reduction: mean      # mean | sum over the minibatch
 dedup_weights: false      # weight transitions by 1 / copies of their (cell, action) in the minibatch
-optimizer: rmsprop
+optimizer: rmsprop          # rmsprop | adam | sgd (torch.optim) | rmsprop_tf1 (TF1's RMSProp, the DQN tutorial's: hopper_rl/agents/tf1_rmsprop.py)
 lr: 0.0025
 batch_size: 32
 eps_init: 1.0             # exploration probability, annealed linearly ...

@@ -15,12 +15,7 @@ agent:
   eps_anneal_per: update    # RL_brain.py: ε (there the greedy probability) stepped at the end of learn()
   weight_init: tutorial     # tf.random_normal_initializer(0., 0.3), tf.constant_initializer(0.1)
   terminal_mask: false      # q_target = reward + gamma * max(q_next): no done flag is even stored
-  torchrl:
-    optimizer:
-      rmsprop:              # tf.train.RMSPropOptimizer(lr): TF1's defaults decay 0.9, epsilon 1e-10 (fields of
-                            # TorchRL's RMSprop node that conf/ leaves at torch's 0.99, 1e-8)
-        alpha: 0.9
-        eps: 1.0e-10
+  optimizer: rmsprop_tf1    # tf.train.RMSPropOptimizer(lr): TF1's decay 0.9, epsilon 1e-10 inside the root, ms from 1
 
 replay:                     # 5.2's Memory: epsilon 0.01, alpha 0.6, beta 0.4 (+0.001 per sample() up to 1), abs_err_upper 1
   eps: 0.01

@@ -59,7 +59,7 @@ SCREENS: dict[str, dict[str, list[str]]] = {
         "learn_every5": ["agent.learn_every=5"],
         "weight_init_tutorial": ["agent.weight_init=tutorial"],
         "no_terminal_mask": ["agent.terminal_mask=false"],
-        "rmsprop_tf1": TUTORIAL_RMSPROP,
+        "rmsprop_tf1_exact": ["agent.optimizer=rmsprop_tf1"],
         "per_tutorial": TUTORIAL_PER,
         "per_clip1": ["replay.priority_clip=1.0"],
         "per_eps0.01": ["replay.eps=0.01"],
@@ -70,7 +70,8 @@ SCREENS: dict[str, dict[str, list[str]]] = {
     },
     "init": {"weight_init_tutorial": ["agent.weight_init=tutorial"]},  # PyTorch's default (baseline) vs the tutorial's
     "rmsprop": {  # torch's alpha 0.99, eps 1e-8 (baseline) vs TF1's decay 0.9, epsilon 1e-10
-        "rmsprop_tf1": TUTORIAL_RMSPROP,
+        "rmsprop_tf1_exact": ["agent.optimizer=rmsprop_tf1"],  # TF1's own update (ms from 1, eps in the root)
+        "rmsprop_tf1": TUTORIAL_RMSPROP,  # torch's update with TF1's two defaults
         "rmsprop_alpha0.9": TUTORIAL_RMSPROP[:1],
         "rmsprop_eps1e-10": TUTORIAL_RMSPROP[1:],
     },
@@ -84,7 +85,8 @@ SCREEN_TITLES = {
     "tutorial": "The tutorial reading, whole (`+preset=tutorial`)",
     "tutorial_each": "The tutorial reading, one choice at a time",
     "init": "Initialisation: PyTorch's default (baseline) against the tutorial's N(0, 0.3) / 0.1",
-    "rmsprop": "RMSProp: torch's α 0.99, eps 1e-8 (baseline) against TF1's decay 0.9, epsilon 1e-10",
+    "rmsprop": "RMSProp: torch's α 0.99, eps 1e-8 (baseline) against TF1's decay 0.9, epsilon 1e-10 "
+               "(`rmsprop_tf1_exact`: TF1's own update, agent.optimizer=rmsprop_tf1)",
     "move_rewards": "Move rewards across Table 1's range (roll, hop in (0, -0.1]; baseline -0.05, -0.1)",
     "goal_reward": "Goal reward scale (baseline +10)",
     "gamma": "Discount γ (baseline 0.9), from the full start",
@@ -225,8 +227,10 @@ def report(args: argparse.Namespace, screens: list[str]) -> str:
     shown_conditions = conditions(screens)
     commits = sorted({e["commit"] for e in log
                       if e["exp"] in args.exps and e["condition"] in shown_conditions and e["rc"] == 0})
+    root = args.root.resolve()
+    root_shown = root.relative_to(ROOT) if root.is_relative_to(ROOT) else args.root  # the repo's own paths as such
     shown_args = (f"--screens {','.join(screens)} --exps {','.join(args.exps)} --seeds {args.seeds} "
-                  f"--frames {args.frames} --root {args.root}")
+                  f"--frames {args.frames} --root {root_shown}")
     lines = ["# Issue 22 §2: the readings never screened", ""]
     if args.note:
         lines += [f"**{args.note}**", ""]

@@ -24,10 +24,14 @@ from torchrl.objectives.utils import distance_loss
 
 from hopper_rl.agents.group import GroupDQNLoss, StackedQNet
 from hopper_rl.agents.nodes import build as build_node
+from hopper_rl.agents.tf1_rmsprop import TF1RMSprop
 from hopper_rl.errors import HopperError
 
-# The optimisers agent.optimizer names (TorchRL's optimizer/rmsprop, adam, sgd nodes build them).
-OPTIMIZERS = {"rmsprop": torch.optim.RMSprop, "adam": torch.optim.Adam, "sgd": torch.optim.SGD}
+# The optimisers agent.optimizer names (TorchRL's optimizer/rmsprop, adam, sgd nodes build them;
+# rmsprop_tf1, TF1's RMSProp, ours on the fields of TorchRL's optimizer/rmsprop node).
+OPTIMIZERS = {"rmsprop": torch.optim.RMSprop, "adam": torch.optim.Adam, "sgd": torch.optim.SGD,
+              "rmsprop_tf1": TF1RMSprop}
+OPTIMIZER_SCHEMAS = {"rmsprop_tf1": "rmsprop"}  # TorchRL has no node of its own for these
 
 
 class _PlainNets:
@@ -151,7 +155,8 @@ def make_optimizer(agent: Any, loss: DQNLoss) -> torch.optim.Optimizer:
         raise HopperError(f"agent.optimizer must be one of {sorted(OPTIMIZERS)}, got {agent.optimizer!r}")
     name = str(agent.optimizer)
     node = (_nodes(agent).get("optimizer") or {}).get(name)
-    optimizer = build_node("optimizer", node, f"agent.torchrl.optimizer.{name}")(loss.parameters())
+    optimizer = build_node("optimizer", node, f"agent.torchrl.optimizer.{name}",
+                           schema=OPTIMIZER_SCHEMAS.get(name))(loss.parameters())
     if not isinstance(optimizer, OPTIMIZERS[name]):  # the node's _target_ set by hand to another class
         built = type(optimizer).__name__
         raise HopperError(f"agent.optimizer={name} but agent.torchrl.optimizer.{name} builds {built}")

@@ -28,7 +28,7 @@ from hopper_rl.terrain import Terrain, make_terrain
 START_MODES = ("fixed", "random")  # hopper_env.START_MODES
 REPLAY_KINDS = ("uniform", "prioritized")  # agents.replay.make_replay
 STOP_RULES = ("stable", "fixed_point")  # eval.stop_rule, read by hopper_rl.train.loop.should_stop
-OPTIMIZER_NAMES = ("adam", "rmsprop", "sgd")  # agents.loss.OPTIMIZERS
+OPTIMIZER_NAMES = ("adam", "rmsprop", "rmsprop_tf1", "sgd")  # agents.loss.OPTIMIZERS
 ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
 LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch

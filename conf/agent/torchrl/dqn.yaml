@@ -7,6 +7,11 @@ optimizer:                # group optimizer: agent.optimizer picks the option
     _target_: torch.optim.RMSprop
     lr: ${....lr}
     foreach: false        # the engine's Q network is one flat tensor: the single-tensor step is faster (the same arithmetic)
+  rmsprop_tf1:            # TF1's tf.train.RMSPropOptimizer (the DQN tutorial's): ms from 1, eps inside the root; on TorchRL's rmsprop fields
+    _target_: hopper_rl.agents.tf1_rmsprop.TF1RMSprop
+    lr: ${....lr}
+    alpha: 0.9            # TF1's decay default
+    eps: 1.0e-10          # TF1's epsilon default
   adam:
     _target_: torch.optim.Adam
     lr: ${....lr}
