@@ -25,7 +25,7 @@ def _runner(*args: str) -> subprocess.CompletedProcess:
 
 def _rows(text: str, screen: str, exp: str) -> dict[str, list[str]]:
     """The table rows of ``screen`` on ``exp``, by condition."""
-    section = text.split(f"(`{screen}`)")[1].split("\n## ")[0]
+    section = text.split(f": `{screen}`\n")[1].split("\n## ")[0]
     block = section.split(f"### {exp}")[1].split("\n### ")[0]
     rows = [line.strip("|").split("|") for line in block.splitlines() if line.startswith("| ")]
     return {r[0].strip(): [c.strip() for c in r] for r in rows[1:]}  # rows[0]: the header

@@ -82,7 +82,7 @@ SCREENS: dict[str, dict[str, list[str]]] = {
     "prefill": {"prefill200000": [f"{PREFILL_KEY}=200000"]},  # §4.1.2: "up to 200 000 states ... initially"
 }
 SCREEN_TITLES = {
-    "tutorial": "The tutorial reading, whole (`+preset=tutorial`)",
+    "tutorial": "The tutorial reading, whole, as `+preset=tutorial`",
     "tutorial_each": "The tutorial reading, one choice at a time",
     "init": "Initialisation: PyTorch's default (baseline) against the tutorial's N(0, 0.3) / 0.1",
     "rmsprop": "RMSProp: torch's α 0.99, eps 1e-8 (baseline) against TF1's decay 0.9, epsilon 1e-10 "
@@ -158,9 +158,9 @@ def train(args: argparse.Namespace, wanted: dict[str, list[str]]) -> None:
             cmd = command(exp, overrides, args.seeds, args.frames, sweep_dir)
             shown = shlex.join(cmd[3:]).replace(sys.executable, "python")
             print(f"{exp}/{name}: {shown}", flush=True)
-            t0 = time.time()
+            commit, t0 = git_commit(), time.time()  # the code as the sweep starts: it is what trains
             rc = subprocess.run(cmd, cwd=ROOT).returncode
-            log.append({"exp": exp, "condition": name, "command": shown, "rc": rc, "commit": git_commit(),
+            log.append({"exp": exp, "condition": name, "command": shown, "rc": rc, "commit": commit,
                         "wall_seconds": round(time.time() - t0, 1), "sweep_dir": str(sweep_dir),
                         "finished_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())})
             args.root.mkdir(parents=True, exist_ok=True)
@@ -236,10 +236,10 @@ def report(args: argparse.Namespace, screens: list[str]) -> str:
         lines += [f"**{args.note}**", ""]
     lines += [
         f"Made by `python experiments/screens/run.py {shown_args}` (training what was missing, then these tables; "
-        "each sweep's command is in `ROOT/commands.json`). The paper's agent (`+exp=EXP`: Double + Dueling + PER, "
-        f"Table 2), {args.seeds} seeds × {args.frames:,} frames per condition, the vectorised engine. Each condition "
-        "changes one reading from today's defaults (`baseline`); what the tutorial's choices are and where its code "
-        "makes them: [tutorial.md](tutorial.md).",
+        f"each sweep's command is in `{root_shown}/commands.json`). The paper's agent (`+exp=EXP`: Double + Dueling + "
+        f"PER, Table 2), {args.seeds} seeds × {args.frames:,} frames per condition, the vectorised engine. Each "
+        "condition changes one reading from today's defaults (`baseline`); what the tutorial's choices are and where "
+        "its code makes them: [tutorial.md](tutorial.md).",
         "",
         "Columns: the final greedy path (ε = 0) reaches the goal / is min-energy optimal (k of n seeds; p: two-sided "
         "Fisher exact test against the baseline's counts); behaviour success: the success rate of the last 100 "
@@ -255,7 +255,7 @@ def report(args: argparse.Namespace, screens: list[str]) -> str:
         "",
     ]
     for screen in screens:
-        lines += [f"## {SCREEN_TITLES[screen]} (`{screen}`)", ""]
+        lines += [f"## {SCREEN_TITLES[screen]}: `{screen}`", ""]
         for exp in args.exps:
             lines += [f"### {exp}", "", *table(screen, exp, args)]
     text = "\n".join(lines)
