@@ -7,10 +7,12 @@ gather. Encodings:
   ``(x, y), (x+1, y), (x, y+1), (x+1, y+1)``, each scaled to ``[-1, 1]`` by the map size: 8 numbers.
   (They carry no more than the cell's position; the paper's choice, kept for fidelity.)
 - ``rectangle``: the cell's canvas rectangle by two corners, ``(x, y), (x+1, y+1)``, scaled like
-  ``vertices``: 4 numbers (the public DQN maze tutorial whose hyper-parameter names Table 2 uses reads
-  its rover as such a rectangle; a reading of "the four vertex coordinates").
+  ``vertices``: 4 numbers (the public DQN maze tutorial whose hyper-parameter names Table 2 uses
+  draws its rover as such a rectangle, but does not feed it to its network; a reading of "the four
+  vertex coordinates").
 - ``relative``: the position relative to the target, ``((x - gx) / W, (y - gy) / H)``: 2 numbers
-  (that tutorial's network input, ``(agent - target) / canvas``; zero at the target).
+  (that tutorial's network input, ``(agent - target) / canvas``; zero at the target; settled from
+  its code in ``experiments/screens/tutorial.md``).
 - ``onehot``: the cell as a one-hot vector of length ``H * W`` (a tabular agent in network form).
 - ``index``: the flat cell index ``y * W + x`` as one number, for a Q table (``agent.table``);
   one float per frame in the replay memory instead of ``H * W`` for ``onehot``.
