@@ -79,7 +79,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from hopper_rl.agents import anneal_beta, make_actor, make_loss, make_optimizer, make_qnet
+from hopper_rl.agents import anneal_beta, discounts, make_actor, make_loss, make_optimizer, make_qnet
 from hopper_rl.agents.batched import BatchedPrioritizedSampler
 from hopper_rl.agents.group import BatchedUniformSampler, GroupReplayBuffer, TransitionFields, stack_qnets
 from hopper_rl.agents.learning import duplicate_weights, learning_reward_table
@@ -350,7 +350,8 @@ class Learners:
         if r.kind == "prioritized":  # replay.sampling: TorchRL's independent draws, or Eq. 17's segments
             segments = r.get("sampling", "independent") == "segments"
             kind = BatchedSegmentSampler if segments else BatchedPrioritizedSampler
-            sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps))
+            sampler = kind(k, int(r.size), float(r.alpha), float(r.beta), float(r.eps), clip=r.get("priority_clip"),
+                           new_priority=str(r.get("new_priority", "seen")))
         else:
             sampler = BatchedUniformSampler()
         # agent.dedup_weights: each sampled move weighted by 1 / its copies in the minibatch
@@ -360,7 +361,8 @@ class Learners:
         # every move's replay row (cell * 4 + action, Rovers' flat order), so storing a frame is one
         # look-up and one write instead of a write per field (size: 4 rows per cell, small beside
         # the replay memory's capacity rows); the reward is the one the agent learns from
-        discount = self.gamma * (1.0 - rovers.flat_terminal.float())  # TD target: r + discount * Q_target(s', a*)
+        # TD target: r + discount * Q_target(s', a*); agent.terminal_mask=false: γ on terminal moves too
+        discount = discounts(self.gamma, rovers.flat_terminal, bool(a.get("terminal_mask", True)))
         cells = len(rovers.obs)
         sizes = torch.tensor([e.terrain.levels.size for e in rovers.envs])
         local_cell = torch.arange(cells) - torch.repeat_interleave(rovers.offset, sizes)
@@ -613,7 +615,7 @@ class _GroupRun:
         # the β schedule's settings read once: an OmegaConf attribute read per frame costs more than the
         # schedule itself
         self.beta_schedule = SimpleNamespace(**{key: cfg.replay.get(key) for key in
-                                                ("beta", "beta_end", "beta_anneal_frames")})
+                                                ("beta", "beta_end", "beta_anneal_frames", "beta_increment")})
         self.generators = [torch.Generator().manual_seed(int(j.cfg.seed)) for j in jobs]
         # per agent and step: N ε coins, N random actions, N start draws, the minibatches' draws,
         # then (with env.slip) 2 N slip draws -- for one rover the layout of every earlier version
@@ -770,9 +772,10 @@ class _GroupRun:
                 if (learning and ln.updates_per_frame
                         and self.frames // ln.learn_every != (self.frames - self.batch_frames) // ln.learn_every):
                     b = ln.batch_size
-                    if ln.replay.prioritized:
-                        anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total)
                     for i in range(ln.updates_per_frame):
+                        if ln.replay.prioritized:  # per minibatch: replay.beta_increment counts them
+                            anneal_beta(ln.replay, self.beta_schedule, self.frames, self.total,
+                                        samples=ln.updates + 1)
                         ride = slot if i == 0 and self.rides else None
                         out = ln.learn(u[:, learn_at + i * b: learn_at + (i + 1) * b], ride)
                         y = out[:, None] if ride is not None else y

@@ -28,12 +28,17 @@ from hopper_rl.terrain import Terrain, make_terrain
 START_MODES = ("fixed", "random")  # hopper_env.START_MODES
 REPLAY_KINDS = ("uniform", "prioritized")  # agents.replay.make_replay
 STOP_RULES = ("stable", "fixed_point")  # eval.stop_rule, read by hopper_rl.train.engine
-OPTIMIZER_NAMES = ("adam", "rmsprop", "sgd")  # agents.loss.OPTIMIZERS
+OPTIMIZER_NAMES = ("adam", "rmsprop", "rmsprop_tf1", "sgd")  # agents.loss.OPTIMIZERS
 ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
 LOSS_REDUCTIONS = ("mean", "sum")
 DUELING_FORMS = ("mean", "paper")  # agents.networks.DUELING_FORMS, which would import torch
 SAMPLINGS = ("independent", "segments")  # agents.segment_sampler.SAMPLINGS, which would import torch
 EPS_ANNEAL_PER = ("update", "frame")  # agent.eps_anneal_per, read by train.engine
+WEIGHT_INITS = ("torch", "tutorial")  # agents.networks.WEIGHT_INITS
+NEW_PRIORITIES = ("seen", "tree")  # agents.batched.NEW_PRIORITIES
+# The PER readings of the DQN tutorial (experiments/screens/tutorial.md) with their defaults: other
+# values need replay=prioritized.
+PER_READINGS = {"replay.priority_clip": None, "replay.beta_increment": None, "replay.new_priority": "seen"}
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
@@ -141,7 +146,32 @@ def validate(cfg: DictConfig) -> None:
         if not 0 <= alpha <= 1 or beta < 0:
             raise HopperError(f"replay.alpha must be in [0, 1] and replay.beta >= 0, got {alpha}, {beta}")
     validate_agent(cfg, sizes)
+    validate_tutorial(cfg)
     validate_nodes(cfg)
+
+
+def validate_tutorial(cfg: DictConfig) -> None:
+    """The DQN tutorial's readings (``agent.weight_init``, ``agent.terminal_mask``,
+    ``replay.priority_clip``, ``replay.beta_increment``, ``replay.new_priority``)."""
+    init = _get(cfg, "agent.weight_init")
+    if init is not None and init not in WEIGHT_INITS:
+        raise HopperError(f"agent.weight_init must be one of {WEIGHT_INITS}, got {init!r}")
+    if init == "tutorial" and _get(cfg, "agent.table"):
+        raise HopperError("agent.weight_init=tutorial is for networks; a Q table starts at agent.table_init")
+    mask = _get(cfg, "agent.terminal_mask")
+    if mask is not None and not isinstance(mask, bool):
+        raise HopperError(f"agent.terminal_mask must be true or false, got {mask!r}")
+    per = {key: _get(cfg, key) for key in ("replay.priority_clip", "replay.beta_increment", "replay.new_priority")}
+    if _get(cfg, "replay.kind") != "prioritized":
+        for key, value in per.items():
+            if value is not None and value != PER_READINGS[key]:
+                raise HopperError(f"{key}={value} needs replay=prioritized")
+        return
+    for key in ("replay.priority_clip", "replay.beta_increment"):
+        if per[key] is not None and not _number(cfg, key) > 0:
+            raise HopperError(f"{key} must be > 0 or null, got {per[key]}")
+    if per["replay.new_priority"] is not None and per["replay.new_priority"] not in NEW_PRIORITIES:
+        raise HopperError(f"replay.new_priority must be one of {NEW_PRIORITIES}, got {per['replay.new_priority']!r}")
 
 
 def validate_nodes(cfg: DictConfig) -> None:
