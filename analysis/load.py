@@ -95,7 +95,7 @@ class Collection:
         a sweep over seeds alone, the label is its full set of condition overrides."""
         varying = self.varying_keys()
         # An agent chosen by an exp file, not the command line, is in no override: name it from the
-        # summary whenever the input mixes agents, so "paper's agent" and "agent=fast" read as such.
+        # summary whenever the input mixes agents, so "paper's agent" and "agent=tabular" read as such.
         agents = {(r.summary.get("agent"), r.summary.get("replay")) for r in self.runs}
         out: dict[str, list[Run]] = {}
         for run in self.runs:

@@ -1,7 +1,7 @@
 """Wall seconds and frames until the greedy path is min-energy optimal (not a test).
 
 For each scenario (discrete, A, B, B + 1..4 %) and seed, under a wall-time cap:
-- ``fast``: ``python -m hopper_rl.run agent=fast`` (stops by its own rule);
+- ``fast``: ``python -m hopper_rl.run agent=tabular`` (stops by its own rule);
 - ``paper``: ``python -m hopper_rl.run`` with the paper's agent (Double + Dueling + PER, Table 2);
 - ``sb3``: Stable-Baselines3 DQN with the paper's settings on a Gymnasium wrapper of the same MDP
   (``benchmarks/peers``).
@@ -37,7 +37,7 @@ SCENARIOS: dict[str, tuple[str, float]] = {
     "discrete": ("discrete", 0), "A": ("A", 0), "B": ("B", 0),
     "B+1%": ("B", 1), "B+2%": ("B", 2), "B+3%": ("B", 3), "B+4%": ("B", 4),
 }
-AGENT_OVERRIDES = {"fast": ["agent=fast"], "paper": ["agent=double_dueling", "replay=prioritized"]}
+AGENT_OVERRIDES = {"fast": ["agent=tabular"], "paper": ["agent=double_dueling", "replay=prioritized"]}
 STEPS_TOLERANCE = 1.05
 
 
@@ -133,8 +133,9 @@ def table(rows: list[dict], agents: list[str], scenarios: list[str], cap: float)
     fast = [r for r in rows if r["agent"] == "fast" and r["scenario"] in scenarios]
     if fast:
         stop = [r["stopped_by_itself_s"] for r in fast if r.get("stopped_by_itself_s") is not None]
-        lines += ["", f"agent=fast where its own stopping rule ended the run: {sum(r['final_optimal'] for r in fast)}"
-                  f"/{len(fast)} runs ended on an optimal path; median training time to that stop "
+        lines += ["", "agent=tabular where its own stopping rule ended the run: "
+                  f"{sum(r['final_optimal'] for r in fast)}/{len(fast)} runs ended on an optimal path; "
+                  "median training time to that stop "
                   f"{_median(stop) or float('nan'):.1f} s."]
     return "\n".join(lines)
 
@@ -165,7 +166,7 @@ def main() -> None:
                 print(json.dumps(r), flush=True)
     md = args.out.with_suffix(".md")
     md.write_text(
-        "# Time to the min-energy optimum: agent=fast against the paper's agent and SB3 DQN\n\n"
+        "# Time to the min-energy optimum: agent=tabular against the paper's agent and SB3 DQN\n\n"
         f"Measured {time.strftime('%Y-%m-%d')} on {platform.machine()} ({os.cpu_count()} cores), one torch thread, "
         f"cap {args.cap:g} s per run. Optimal = energy equal to the oracle's and steps <= 1.05 x its steps. "
         "Median seconds/frames over the seeds that reached it (shown only when most did). Raw rows: "

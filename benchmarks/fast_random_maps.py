@@ -1,9 +1,9 @@
-"""agent=fast on random maps from the stress generator: is its final path min-energy optimal? (not a test)
+"""agent=tabular on random maps from the stress generator: is its final path min-energy optimal? (not a test)
 
 Maps come from ``tests/test_stress.py::random_terrain`` (2-40 cells a side, non-square, independent
 cliffs, smooth hills, walls with gaps, terraces; random start and goal), seeds 0, 1, 2, ...; maps
 whose goal the oracle cannot reach are skipped (and counted) until ``--maps`` reachable ones ran.
-Each map trains ``agent=fast`` in-process with the paper's rewards and ``off_map=blocked``, then
+Each map trains ``agent=tabular`` in-process with the paper's rewards and ``off_map=blocked``, then
 compares the final greedy path with the oracle: optimal = same energy (1e-9); also steps ratio,
 whether its own stopping rule ended the run, frames and wall seconds.
 
@@ -45,7 +45,7 @@ def run_map(seed: int, rule: str, workdir: Path) -> dict | None:
         return None
     path = workdir / f"map{seed}.csv"
     np.savetxt(path, terrain.levels - terrain.levels.min(), fmt="%d", delimiter=",")
-    overrides = ["agent=fast", "terrain=file", f"terrain.path={path}",
+    overrides = ["agent=tabular", "terrain=file", f"terrain.path={path}",
                  f"terrain.start=[{terrain.start[0]},{terrain.start[1]}]",
                  f"terrain.goal=[{terrain.goal[0]},{terrain.goal[1]}]",
                  f"seed={seed}", "progress=false", "record.mode=off", f"++eval.stop_rule={rule}"]
@@ -67,7 +67,7 @@ def table(rows: list[dict], skipped: int, rule: str, load: str) -> str:
     optimal = sum(r["optimal"] for r in rows)
     stopped = [r for r in rows if r["stopped_early"]]
     secs = [r["seconds"] for r in rows]
-    lines = [f"# agent=fast on {len(rows)} random maps (stop rule `{rule}`)", "",
+    lines = [f"# agent=tabular on {len(rows)} random maps (stop rule `{rule}`)", "",
              f"Command: `python -m benchmarks.fast_random_maps --maps {len(rows)} --rule {rule}`; "
              f"{skipped} generated maps skipped as unreachable. Load while running: {load}.", "",
              "| maps | min-energy optimal | stopped by its rule | median s | p90 s | max s | steps ratio > 1 |",

@@ -100,7 +100,7 @@ def loop_table(rows: dict[str, dict]) -> str:
 
 
 def warm_start_runs(frames: int, seed: int) -> dict:
-    """agent=fast on B from scratch and from ``+agent.init=pretrained``: frames until the greedy
+    """agent=tabular on B from scratch and from ``+agent.init=pretrained``: frames until the greedy
     path's energy is the oracle's (evals.csv), and the run's own wall seconds."""
     import csv
     import tempfile
@@ -108,7 +108,7 @@ def warm_start_runs(frames: int, seed: int) -> dict:
     out = {}
     for name, extra in (("scratch", []), ("warm", ["+agent.init=pretrained"])):
         with tempfile.TemporaryDirectory() as d:
-            cmd = [sys.executable, "-m", "hopper_rl.run", "agent=fast", "terrain=B", f"seed={seed}",
+            cmd = [sys.executable, "-m", "hopper_rl.run", "agent=tabular", "terrain=B", f"seed={seed}",
                    f"collector.total_frames={frames}", "eval.every_frames=4096", "eval.stop_when_stable=0",
                    "record.mode=off", "progress=false", f"hydra.run.dir={d}", *extra]
             res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
@@ -133,7 +133,7 @@ def main() -> None:
     ap.add_argument("--radius", type=float, default=2.0)
     ap.add_argument("--large", type=int, default=50, help="test maps larger than any training map (0: skip)")
     ap.add_argument("--large-side", type=int, default=64)
-    ap.add_argument("--warm-frames", type=int, default=65536, help="agent=fast frames per warm-start run (0: skip)")
+    ap.add_argument("--warm-frames", type=int, default=65536, help="agent=tabular frames per warm-start run (0: skip)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -233,7 +233,8 @@ def main() -> None:
     if "warm_start" in result:
         w = result["warm_start"]
         lines += [
-            f"## Warm start: agent=fast on B, {args.warm_frames} frames, seed 0 (greedy evaluation every 4096 frames)",
+            f"## Warm start: agent=tabular on B, {args.warm_frames} frames, seed 0 "
+            "(greedy evaluation every 4096 frames)",
             "",
             "| start | frames to the first min-energy greedy path | energy gap at the first evaluation | "
             "run wall seconds |",

@@ -1,9 +1,9 @@
 # The one config tree behind every entry point (run, plan, evaluate).
 defaults:
-  - _self_                    # first: these are defaults that groups (e.g. agent=fast) may override
+  - _self_                    # first: these are defaults that groups (e.g. agent=tabular) may override
   - terrain: discrete
   - replay: prioritized
-  - agent: double_dueling     # after replay: an agent (e.g. agent=fast) may choose its replay
+  - agent: double_dueling     # after replay: an agent (e.g. agent=tabular) may choose its replay
 
 seed: 0
 threads: 1          # torch threads; 1 is ~18x faster than 2 for these tiny networks on 2 cores
@@ -62,6 +62,8 @@ hydra:
         item_sep: ","
         exclude_keys: [hydra.run.dir, hydra.sweep.dir, progress, resume]   # a resumed run keeps its name
   callbacks:
+    deprecated_names:         # one warning line per deprecated option chosen (agent=fast: agent=tabular)
+      _target_: hopper_rl.config.DeprecatedNames
     sweep_report:             # a sweep reports its jobs that failed on bad input, and exits 2 if any did
       _target_: hopper_rl.run.SweepReport
     # Hydra calls on_multirun_end in reverse order: the bar stops, the end screen is printed, then

@@ -40,7 +40,7 @@ ENTRY_POINTS = {  # conf/<name>.yaml -> the command that reads it (hydra.main's 
 }
 GROUP_HOW = {  # how a group's option is chosen on the command line
     "exp": "+exp=NAME",
-    "preset": "+preset=NAME (agent=fast pulls in preset fast)",
+    "preset": "+preset=NAME (agent=tabular pulls in preset tabular)",
     "agent/torchrl": "pulled in by every agent/*.yaml as agent.torchrl",
 }
 

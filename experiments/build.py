@@ -10,7 +10,7 @@ from the measured numbers: Table 3's indicators beside the paper's, both reading
 (the greedy path; the ε-greedy behaviour of the last training episodes, as
 ``experiments/protocol/readings.py`` reads it), both gaps to the oracle, one table row per run and
 the command of every sweep beside its numbers. Conditions are told apart by their overrides (one
-experiment may hold the paper's agent at two budgets, and ``agent=fast``). The overview table in
+experiment may hold the paper's agent at two budgets, and ``agent=tabular``). The overview table in
 ``experiments/README.md`` (between its ``build.py`` markers) is rewritten from the same numbers.
 Unfinished jobs are listed and skipped: a README reports what ran to the end.
 """
@@ -324,7 +324,7 @@ def _sweep_of(staged: str) -> str:
 
 
 def _cap(text: str) -> str:
-    """A label at the start of a sentence: "The paper's agent"; ``agent=fast`` stays as typed."""
+    """A label at the start of a sentence: "The paper's agent"; ``agent=tabular`` stays as typed."""
     return text[:1].upper() + text[1:] if text.startswith("the ") else text
 
 

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
 
 CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "conf")
 
@@ -22,3 +27,39 @@ def changes_learning(key: str) -> bool:
 # written before they existed lacks them; a resume then compares the keys they are derived from.
 TORCHRL_NODES = ("replay.torchrl", "agent.torchrl")
 DERIVED_KEYS = (*TORCHRL_NODES, "replay.samplers")
+
+# Group options renamed (issue 23), {group: {old: new}}: the old file stays for one release as an
+# alias that composes to exactly the new option's config; choosing it prints one warning line.
+DEPRECATED_OPTIONS = {"agent": {"fast": "tabular"}, "preset": {"fast": "tabular"}}
+
+
+def deprecated_choices(overrides: list[str]) -> list[str]:
+    """One warning line for each deprecated group option the command-line ``overrides`` choose,
+    sweeps included (``agent=fast,dqn``)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    lines = []
+    for override in OverridesParser.create().parse_overrides(overrides):
+        renamed = DEPRECATED_OPTIONS.get(override.key_or_group, {})
+        values = (list(override.sweep_string_iterator()) if override.is_sweep_override()
+                  else [override.get_value_element_as_str()])
+        for old in (v for v in values if v in renamed):
+            lines.append(f"warning: {override.key_or_group}={old} is deprecated, use "
+                         f"{override.key_or_group}={renamed[old]} (the same configuration); the old name "
+                         f"goes in the next release")
+    return lines
+
+
+class DeprecatedNames(Callback):
+    """Hydra callback (conf/config.yaml ``hydra.callbacks``): warn, on stderr, once per command,
+    of each deprecated option it chooses. The alias itself composes the new option's config."""
+
+    def _warn(self, config: DictConfig) -> None:
+        for line in deprecated_choices(list(config.hydra.overrides.task)):
+            print(line, file=sys.stderr)
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._warn(config)
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._warn(config)

@@ -3,7 +3,7 @@
 # hydra/launcher=ray_cluster, and the head stopped by its PID afterwards -- the stand-in for a real
 # Ray cluster (docs/sweeps.md, "Running on a cluster").
 #
-#   scripts/ray_head_local.sh [HYDRA OVERRIDES...]        e.g.  agent=fast terrain=B seed=0,1
+#   scripts/ray_head_local.sh [HYDRA OVERRIDES...]        e.g.  agent=tabular terrain=B seed=0,1
 #
 # `ray start --block` keeps one foreground process that owns the head's daemons (GCS, raylet,
 # workers) and takes them all down when it gets SIGTERM: that PID is the one thing to stop, and

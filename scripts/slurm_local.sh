@@ -6,7 +6,7 @@
 #
 #   scripts/slurm_local.sh [WORKDIR]        (default: a new /tmp/hopper_slurm.XXXXXX)
 #
-# The sweep (agent=fast on the 6x6 test map, one job per config of the slurm_demo group written
+# The sweep (agent=tabular on the 6x6 test map, one job per config of the slurm_demo group written
 # below):
 #   job 0 bad_map    a ragged map file: the job fails on bad input (failed.json), the others go on;
 #   job 1 seed0, job 2 seed1   complete;
@@ -163,12 +163,12 @@ job_conf seed0 detour6.csv 0
 job_conf seed1 detour6.csv 1
 job_conf preempted detour6.csv 2
 SWEEP=$WORK/sweep
-# eval.stop_rule=stable with stop_when_stable=0: every job runs its $FRAMES frames. agent=fast's
+# eval.stop_rule=stable with stop_when_stable=0: every job runs its $FRAMES frames. agent=tabular's
 # default fixed-point rule ends a job on this 6x6 map after ~2 000 frames, sooner than the
 # pre-emption below can reach job 3 (it raced and lost in CI once).
 ARGS=(-m hydra/launcher=slurm hydra.launcher.partition=cpu hydra.launcher.timeout_min=20 hydra.launcher.mem_gb=2
       "hydra.searchpath=[file://$WORK/conf]" +slurm_demo=bad_map,seed0,seed1,preempted
-      agent=fast env.num_envs=64 eval.every_frames=1024 agent.batch_size=256 replay.size=20000
+      agent=tabular env.num_envs=64 eval.every_frames=1024 agent.batch_size=256 replay.size=20000
       eval.stop_when_stable=0 eval.stop_rule=stable "collector.total_frames=$FRAMES" progress=false "hydra.sweep.dir=$SWEEP")
 log "sweep: python -m hopper_rl.run ${ARGS[*]}"
 t0=$(date +%s)

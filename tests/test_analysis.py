@@ -22,8 +22,8 @@ from hopper_rl.record.colours import level_colours
 from hopper_rl.terrain import make_terrain
 from hopper_rl.train.loop import train
 
-# agent=fast cut down for a test: reaches the tiny map's optimum in a few seconds
-FAST_TINY = ["agent=fast", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000"]
+# agent=tabular cut down for a test: reaches the tiny map's optimum in a few seconds
+FAST_TINY = ["agent=tabular", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000"]
 
 
 def make_job(path: Path, overrides: list[str], train_it: bool = True) -> dict | None:
@@ -42,7 +42,7 @@ def write_multirun_yaml(sweep: Path, task: list[str]) -> None:
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
-    """A 2-seed sweep of agent=fast on the tiny map, job 2 failed (no summary), job 3 never started."""
+    """A 2-seed sweep of agent=tabular on the tiny map, job 2 failed (no summary), job 3 never started."""
     root = tmp_path_factory.mktemp("sweep")
     summaries = [make_job(root / str(i), [*FAST_TINY, f"seed={i}"]) for i in range(2)]
     make_job(root / "2", [*FAST_TINY, "seed=2"], train_it=False)

@@ -43,7 +43,7 @@ def near(img: np.ndarray, colour, tol: int) -> np.ndarray:
     return (np.abs(img[..., :3].astype(np.int16) - np.asarray(colour, np.int16)) <= tol).all(axis=-1)
 
 
-REAL_RUN = ["agent=fast", "terrain=discrete", "terrain.perturb.percent=2"]
+REAL_RUN = ["agent=tabular", "terrain=discrete", "terrain.perturb.percent=2"]
 
 
 def test_recording_renders_in_web_viewer(tmp_path, viewer_assets):
@@ -80,8 +80,8 @@ def test_recording_renders_in_web_viewer(tmp_path, viewer_assets):
     assert near(img, METRICS["steps"][1], 20).sum() > 100, f"no steps plot in {png}"
 
 
-# Two conditions (the two perturbed maps) x two seeds, agent=fast, kept short.
-SWEEP_RUN = ["agent=fast", "+exp=perturb1pct,perturb4pct", "seed=0,1", "collector.total_frames=16384",
+# Two conditions (the two perturbed maps) x two seeds, agent=tabular, kept short.
+SWEEP_RUN = ["agent=tabular", "+exp=perturb1pct,perturb4pct", "seed=0,1", "collector.total_frames=16384",
              "record.mode=off", "progress=false"]
 
 

@@ -35,7 +35,7 @@ from hopper_rl.train.inputs import prepare
 from hopper_rl.train.loop import train
 
 REFUSED = "not a loadable checkpoint: not data-only"
-FAST = ["agent=fast", *TINY, "collector.total_frames=3000", "eval.every_frames=400"]
+FAST = ["agent=tabular", *TINY, "collector.total_frames=3000", "eval.every_frames=400"]
 VECTORIZED = [*TINY, "collector.total_frames=1500", "eval.every_frames=500", "agent.learning_starts=100"]
 # every part of a resumable checkpoint that is not data as TorchRL or the loop hold it: the replay
 # memory (a TensorDict), prioritized replay's segment trees and Eq. 17's own, the last greedy
@@ -90,7 +90,7 @@ def comparable(summary: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def source(tmp_path_factory) -> Path:
-    """A finished single-seed run (agent=fast, ~1 s): the real checkpoint the crafted ones copy."""
+    """A finished single-seed run (agent=tabular, ~1 s): the real checkpoint the crafted ones copy."""
     d = tmp_path_factory.mktemp("source") / "run"
     train(compose_cfg(*FAST), d)
     return d

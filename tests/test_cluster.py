@@ -21,8 +21,8 @@ from helpers import TINY
 
 from hopper_rl.record.readback import row_counts
 
-# agent=fast cut down for a test: reaches the tiny map's optimum in a few seconds per job
-FAST_TINY = ["agent=fast", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000",
+# agent=tabular cut down for a test: reaches the tiny map's optimum in a few seconds per job
+FAST_TINY = ["agent=tabular", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000",
              "progress=false"]
 RAY_NAMES = ("raylet", "gcs_server", "ray::", "ray/dashboard", "ray/_private", "ray.util.client")
 

@@ -5,7 +5,7 @@ schedule or exponent fails here rather than only slowing learning down somewhere
 HardUpdate's copy schedule, the TD targets (DQN and Double DQN) of a hand-built episode with a
 terminated and a truncated row, its accumulated Qtarget, prioritized replay's priorities and
 importance weights on TorchRL's buffer, β annealing, the converged-episode indicator and the
-stopping rule, agent=fast's learning reward and its duplicate weights on a non-square map.
+stopping rule, agent=tabular's learning reward and its duplicate weights on a non-square map.
 (The loop's own learning step is tested by the training-core tests.)
 """
 
@@ -202,7 +202,7 @@ def test_optimizer_choice_and_refusal():
     loss, _ = make_loss(_agent("dqn"), make_actor(qnet, SPEC), qnet)
     opt = make_optimizer(_agent("dqn"), loss)
     assert type(opt).__name__ == "RMSprop" and opt.param_groups[0]["lr"] == 0.0025
-    assert type(make_optimizer(_agent("fast"), loss)).__name__ == "SGD"
+    assert type(make_optimizer(_agent("tabular"), loss)).__name__ == "SGD"
     with pytest.raises(HopperError, match=r"^agent.optimizer must be one of \['adam', 'rmsprop', 'sgd'\], got 'lbfgs"):
         make_optimizer(_agent("dqn", optimizer="lbfgs"), loss)
 
@@ -319,7 +319,7 @@ def test_converged_episode_and_stopping_rule(case):
 
 
 # ---------------------------------------------------------------------------------------------
-# agent=fast's learning reward and duplicate weights on non-square maps (an x/y swap must fail)
+# agent=tabular's learning reward and duplicate weights on non-square maps (an x/y swap must fail)
 # ---------------------------------------------------------------------------------------------
 # levels[y][x], H = 2 rows, W = 3 columns; goal (2, 1)
 LEVELS = np.array([[0, 0, 1],
@@ -344,7 +344,7 @@ def _small_env() -> HopperEnv:
 
 
 def test_fast_learning_reward_on_a_non_square_map():
-    agent = compose_cfg("agent=fast").agent
+    agent = compose_cfg("agent=tabular").agent
     spec = agent.learning_reward
     assert (spec.move_scale, spec.step_cost, spec.goal, spec.hazard) == (20.0, 0.02, 0.0, -1000.0)
     postproc, key = learning_reward_postproc(_small_env(), agent)
@@ -359,7 +359,7 @@ def test_fast_learning_reward_on_a_non_square_map():
 
 
 def test_fast_learning_reward_follows_the_env_off_map_cost_scale_and_batch_shape():
-    agent = compose_cfg("agent=fast").agent
+    agent = compose_cfg("agent=tabular").agent
     scale = np.array([[1.0, 3.0, 1.0], [1.0, 1.0, 1.0]])
     env = HopperEnv(Terrain(LEVELS, (0, 0), (2, 1), cost_scale=scale), rewards=Rewards(), off_map="hazard")
     postproc, _ = learning_reward_postproc(env, agent)
@@ -402,7 +402,7 @@ def test_fast_agent_weights_reach_the_loss(plain):
     # A summed L2 loss on a Q table with weights 1/k: k copies of one (cell, action) move it as
     # far as one copy would. Q = 0 everywhere, target net 0, reward r: loss = sum_i w_i r_i^2.
     qnet = QTable(6)
-    a = copy.deepcopy(compose_cfg("agent=fast").agent)
+    a = copy.deepcopy(compose_cfg("agent=tabular").agent)
     loss, _ = make_loss(a, make_actor(qnet, SPEC), qnet if plain else None)
     n = 3
     sample = TensorDict({
@@ -552,7 +552,7 @@ def test_network_structures():
     assert isinstance(list(duel.features.modules())[-1], torch.nn.ReLU)  # the last feature layer is activated
     # a one-hot input, no hidden layer, no bias: a Q table as a linear map
     assert _linears(make_qnet(_agent("dqn", hidden=[], bias=False), 36)) == [(36, 4, False)]
-    table = make_qnet(_agent("fast"), 1, num_states=6)
+    table = make_qnet(_agent("tabular"), 1, num_states=6)
     assert isinstance(table, QTable) and table.q.shape == (6, 4) and (table.q == -1000.0).all()
     assert table(torch.tensor([[5.0], [0.0]])).shape == (2, 4)
 
@@ -646,7 +646,7 @@ def test_network_layers_grow_with_the_maps_height_levels():
 @pytest.mark.parametrize("obs_dim,num_states", [(8, 36), (1, None), (1, 0)])
 def test_q_table_needs_the_index_observation_and_the_number_of_states(obs_dim, num_states):
     with pytest.raises(HopperError, match=r"^agent.table needs env.observation=index$"):
-        make_qnet(_agent("fast"), obs_dim, num_states=num_states)
+        make_qnet(_agent("tabular"), obs_dim, num_states=num_states)
 
 
 @pytest.mark.parametrize("sampling", ["independent", "segments"])

@@ -24,6 +24,7 @@ EXPERIMENTS = {
     "perturb2pct": ("hopper_rl.terrain.surface_b", [4, 27], [23, 3], 2),
     "perturb3pct": ("hopper_rl.terrain.surface_b", [4, 27], [23, 3], 3),
     "perturb4pct": ("hopper_rl.terrain.surface_b", [4, 27], [23, 3], 4),
+    "perturb": ("hopper_rl.terrain.surface_b", [4, 27], [23, 3], 4),  # one file: terrain.perturb.percent=N
 }
 
 
@@ -78,9 +79,9 @@ def test_perturbation_changes_the_papers_cell_counts_reproducibly(percent):
 
 
 def test_command_line_agent_wins_over_the_exp_agent():
-    # `+exp=... agent=fast` must give agent=fast with its own replay (uniform), not the exp's
-    cfg = compose_cfg("+exp=perturb4pct", "agent=fast")
-    assert cfg.agent.name == "fast" and cfg.replay.kind == "uniform" and cfg.env.num_envs > 1
+    # `+exp=... agent=tabular` must give agent=tabular with its own replay (uniform), not the exp's
+    cfg = compose_cfg("+exp=perturb4pct", "agent=tabular")
+    assert cfg.agent.name == "tabular" and cfg.replay.kind == "uniform" and cfg.env.num_envs > 1
     assert cfg.terrain.perturb.percent == 4
     cfg = compose_cfg("+exp=terrainB", "agent=dqn", "replay=uniform", "collector.total_frames=5000")
     assert (cfg.agent.name, cfg.replay.kind, cfg.collector.total_frames) == ("dqn", "uniform", 5000)

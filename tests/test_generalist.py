@@ -259,7 +259,7 @@ def test_closed_loop_on_a_map_whose_error_is_known():
 
 # -- warm start and the recording -------------------------------------------------------------------
 def test_warm_start_fills_a_q_table_with_the_optimum():
-    cfg = compose_cfg("agent=fast", "terrain=file", f"terrain.path={DATA / 'detour6.csv'}",
+    cfg = compose_cfg("agent=tabular", "terrain=file", f"terrain.path={DATA / 'detour6.csv'}",
                       "terrain.start=[0,5]", "terrain.goal=[0,0]")
     terrain = from_file(str(DATA / "detour6.csv"), (0, 5), (0, 0))
     qnet = QTable(terrain.levels.size, -1000.0)

@@ -119,7 +119,7 @@ def test_run_blocks(block, mirror):
     if "hopper_rl.plan" in text:
         plan = json.loads(r.stdout)
         assert plan["reachable"] and plan["min_energy"]["path"], plan
-    if "hopper_rl.run agent=fast" in text:
+    if "hopper_rl.run agent=tabular" in text:
         s = json.loads((mirror / "outputs" / "first" / "summary.json").read_text())
         assert s["optimal"], s
     if "hopper_rl.evaluate" in text:

@@ -251,7 +251,7 @@ def good_checkpoints(tmp_path_factory):
     d = tmp_path_factory.mktemp("checkpoints")
     onehot, table = d / "onehot", d / "table"
     train(compose_cfg("agent=dqn", "replay=uniform", *TINY, *PAPER_SMALL, "env.observation=onehot"), onehot)
-    train(compose_cfg("agent=fast", *TINY, *FAST_SMALL), table)
+    train(compose_cfg("agent=tabular", *TINY, *FAST_SMALL), table)
     return onehot / "checkpoint.pt", table / "checkpoint.pt"
 
 
@@ -356,12 +356,12 @@ def test_bad_checkpoint_cli_all(bad_checkpoints, case):
 # =============================================================================================
 # Determinism: same config and seed, same summary, for every agent x replay
 # =============================================================================================
-COMBOS = [(a, r) for a in ("dqn", "double", "dueling", "double_dueling", "fast") for r in ("uniform", "prioritized")]
+COMBOS = [(a, r) for a in ("dqn", "double", "dueling", "double_dueling", "tabular") for r in ("uniform", "prioritized")]
 
 
 @pytest.mark.parametrize("agent,replay", COMBOS)
 def test_same_config_and_seed_same_summary(tmp_path, agent, replay):
-    args = [f"agent={agent}", f"replay={replay}", *TINY, *(FAST_SMALL if agent == "fast" else PAPER_SMALL)]
+    args = [f"agent={agent}", f"replay={replay}", *TINY, *(FAST_SMALL if agent == "tabular" else PAPER_SMALL)]
     cfg = compose_cfg(*args)
     assert cfg.replay.kind == replay and cfg.agent.name == agent
     a, b = train(cfg, tmp_path / "a"), train(cfg, tmp_path / "b")
@@ -388,8 +388,8 @@ RESUME_CASES = {
                                          (signal.SIGINT,), 1),
     "dqn, 4 rovers from random starts, SIGTERM": (["agent=dqn", "replay=uniform", *PAPER_SMALL, "env.num_envs=4",
                                                    "env.start_mode=random"], (signal.SIGTERM,), 1),
-    "fast, uniform, interrupted twice": (["agent=fast", *FAST_SMALL, *NO_STOP], (signal.SIGINT,), 2),
-    "fast, prioritized, SIGTERM": (["agent=fast", "replay=prioritized", *FAST_SMALL, *NO_STOP],
+    "fast, uniform, interrupted twice": (["agent=tabular", *FAST_SMALL, *NO_STOP], (signal.SIGINT,), 2),
+    "fast, prioritized, SIGTERM": (["agent=tabular", "replay=prioritized", *FAST_SMALL, *NO_STOP],
                                    (signal.SIGTERM,), 1),
     # issue 11's readings: the segment sampler's trees and generator, the env's slip draws
     "paper readings (segments, slip, Eq. 14 head, layers per level), SIGINT": (
@@ -515,7 +515,7 @@ def test_resume_refuses_what_does_not_match(interrupted_run, case):
 
 
 def test_resume_of_a_finished_run_changes_nothing(tmp_path):
-    args = ["agent=fast", *TINY, *FAST_SMALL]
+    args = ["agent=tabular", *TINY, *FAST_SMALL]
     first = train(compose_cfg(*args), tmp_path)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     assert train(compose_cfg(*args, "resume=true"), tmp_path) == first
@@ -526,7 +526,7 @@ def test_resume_of_a_finished_run_changes_nothing(tmp_path):
 
 
 def test_resume_without_checkpoint_starts_fresh(tmp_path, capfd):
-    args = ["agent=fast", *TINY, *FAST_SMALL]
+    args = ["agent=tabular", *TINY, *FAST_SMALL]
     s = train(compose_cfg(*args, "resume=true"), tmp_path / "new")
     assert s["resumes"] == 0 and "starting from the beginning" in capfd.readouterr().err
 

@@ -31,7 +31,7 @@ def _summary_without_timings(path):
 @pytest.fixture(scope="module")
 def fast_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("fast")
-    r = _run(d, "agent=fast", *TINY)
+    r = _run(d, "agent=tabular", *TINY)
     assert r.returncode == 0, r.stderr[-2000:]
     return d, r
 

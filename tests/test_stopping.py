@@ -11,7 +11,7 @@ from hopper_rl.env.rules import Rewards, transition_table
 from hopper_rl.errors import HopperError
 from hopper_rl.train.stopping import TransitionModel, optimistic_q
 
-# agent=fast's learning reward: 20 x move reward - 0.02 per step, goal 0, hazard -1000
+# agent=tabular's learning reward: 20 x move reward - 0.02 per step, goal 0, hazard -1000
 LEARNING = Rewards(walk=-0.02, roll=20 * -0.05 - 0.02, hop=20 * -0.1 - 0.02, goal=0.0, hazard=-1000.0)
 
 # 2 rows x 3 columns (non-square, so an x/y swap shows): a cliff (+2) in the middle of the top row.

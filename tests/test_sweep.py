@@ -14,8 +14,8 @@ from hydra import compose, initialize_config_dir
 
 from hopper_rl.config import CONFIG_DIR
 
-# agent=fast cut down for a test: reaches the tiny map's optimum in a few seconds per job
-FAST_TINY = ["agent=fast", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000",
+# agent=tabular cut down for a test: reaches the tiny map's optimum in a few seconds per job
+FAST_TINY = ["agent=tabular", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000",
              "record.mode=off", "progress=false"]
 
 

@@ -10,7 +10,7 @@ from tqdm import tqdm
 
 from hopper_rl.sweep_progress import job_frames, last_frames, sweep_frames
 
-FAST_TINY = ["agent=fast", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000",
+FAST_TINY = ["agent=tabular", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000",
              "record.mode=off", "collector.total_frames=20000"]
 
 

@@ -52,7 +52,7 @@ def test_the_replay_nodes_are_torchrl_configstore_nodes(overrides, options):
         assert nodes[group]._target_ == registered(group, option)._target_
 
 
-@pytest.mark.parametrize("agent", ["dqn", "double_dueling", "fast"])
+@pytest.mark.parametrize("agent", ["dqn", "double_dueling", "tabular"])
 def test_the_agent_nodes_are_torchrl_configstore_nodes(agent):
     nodes = compose_cfg(f"agent={agent}").agent.torchrl
     assert {name: option_for("optimizer", node._target_) for name, node in nodes.optimizer.items()} == {

@@ -520,7 +520,7 @@ def test_the_launcher_plugin_is_found_outside_the_source_checkout(tmp_path):
 
 
 @pytest.mark.parametrize("override", ["record.mode=spawn", "env.num_envs=2",
-                                      "agent=fast", "eval.stop_rule=fixed_point", "eval.max_steps=0",
+                                      "agent=tabular", "eval.stop_rule=fixed_point", "eval.max_steps=0",
                                       "replay.torchrl.sampler.alpha=0.1", "replay.samplers.independent=x.Y"])
 def test_settings_the_engine_does_not_run_are_refused_not_ignored(override):
     from hopper_rl.errors import HopperError

@@ -18,7 +18,7 @@ from analysis.load import slug
 from analysis.view import SUCCESS_WINDOW
 from hopper_rl.record.readback import cells_of, component_values, row_counts, scalars
 
-FAST_TINY = ["agent=fast", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000",
+FAST_TINY = ["agent=tabular", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256", "replay.size=20000",
              "record.mode=off", "progress=false"]
 # Hydra's job order follows the overrides' first appearance: terrain.start (in TINY), off_map, seed.
 # Jobs with start [0,2] fail (walled in).

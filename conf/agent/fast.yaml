@@ -1,37 +1,6 @@
-# agent=fast: the DQN family tuned for the mission's objective (minimum energy, ties -> fewest
-# steps), not the paper's: a pessimistic Q table on the cell index, γ = 1 with a learning reward
-# that is minus the energy (and a small step cost), Double DQN targets, SGD on a summed,
-# duplicate-weighted loss, much exploration. The oracle only scores it. Only agent keys here; the
-# rovers, replay memory and stopping rule it is meant for are the preset conf/preset/fast.yaml,
-# pulled in below so that `agent=fast` keeps meaning the whole configuration.
+# Deprecated alias of agent=tabular (its name until issue 23: "fast" read as "the fast engine").
+# It composes to exactly agent=tabular's config (agent.name included) and prints a one-line
+# deprecation warning (hopper_rl.config.DEPRECATED_OPTIONS); removed in the release after next.
 defaults:
-  - /preset: fast
-  - torchrl: dqn           # agent.torchrl: the TorchRL nodes the learner is built from
+  - tabular
   - _self_
-
-name: fast
-double: true
-dueling: false
-gamma: 1.0
-table: true             # a Q table on the cell index (tabular Q-learning in DQN form) ...
-table_init: -1000.0     # ... starting pessimistic (at the hazard reward): values rise from the goal out
-hidden: []
-activation: relu
-bias: false
-loss: l2
-loss_reduction: sum     # with SGD and dedup_weights each sampled entry moves 2 * lr * (target - Q) ...
-dedup_weights: true     # ... (duplicates in a minibatch averaged): tabular Q-learning, step size 2 * lr
-optimizer: sgd
-lr: 0.5
-batch_size: 1024
-eps_init: 1.0
-eps_end: 0.5             # Q-learning is off-policy: exploring more costs the greedy path nothing
-eps_anneal_steps: 500
-target_update_interval: 2
-learning_starts: 1000
-updates_per_batch: 8
-learning_reward:         # per move: move_scale * env move reward - step_cost; goal/hazard as given
-  move_scale: 20.0        # a roll costs 1, a hop 2 ...
-  step_cost: 0.02         # ... and every step 0.02: fewer steps win only among equal energies
-  goal: 0.0               # with γ = 1 the value is minus the cost to go
-  hazard: -1000.0         # worse than any route (a route would need energy 50, 500 hops, to cost more)

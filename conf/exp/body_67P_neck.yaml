@@ -4,7 +4,7 @@
 #   python -m hopper_rl.run +exp=body_67P_neck          (models: make bodies)
 defaults:
   - override /terrain: body
-  - override /agent: fast             # the best learning agent here; the oracle scores it
+  - override /agent: tabular           # the best learning agent here; the oracle scores it
 
 terrain:
   body: 67P

@@ -4,7 +4,7 @@
 #   python -m hopper_rl.run +exp=body_ida          (models: make bodies)
 defaults:
   - override /terrain: body
-  - override /agent: fast
+  - override /agent: tabular
 
 terrain:
   body: ida

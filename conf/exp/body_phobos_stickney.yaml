@@ -7,7 +7,7 @@
 #   python -m hopper_rl.run +exp=body_phobos_stickney          (models: make bodies)
 defaults:
   - override /terrain: body
-  - override /agent: fast
+  - override /agent: tabular
 
 terrain:
   body: phobos

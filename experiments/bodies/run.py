@@ -1,10 +1,10 @@
-"""Measure the oracle and ``agent=fast`` on the real-body sites (``conf/exp/body_*.yaml``).
+"""Measure the oracle and ``agent=tabular`` on the real-body sites (``conf/exp/body_*.yaml``).
 
     .venv/bin/python experiments/bodies/run.py [--seeds 0 1] [--out experiments/bodies/results.md]
 
 For each site, with the paper's constant costs and with the gravity-scaled costs
 (``terrain.gravity=true``): the oracle's plan (``python -m hopper_rl.plan +exp=NAME``) and
-``agent=fast`` runs (``python -m hopper_rl.run +exp=NAME seed=S``, run directories under /tmp),
+``agent=tabular`` runs (``python -m hopper_rl.run +exp=NAME seed=S``, run directories under /tmp),
 then a Markdown table with the command beside each number. Needs the models (``make bodies``).
 """
 
@@ -61,7 +61,7 @@ def main() -> None:
                 _py("hopper_rl.run", *args)
                 s = json.loads((run_dir / "summary.json").read_text())
                 g = s["greedy"]
-                rows.append({"site": name, "gravity": gravity, "who": "agent=fast", "seed": seed,
+                rows.append({"site": name, "gravity": gravity, "who": "agent=tabular", "seed": seed,
                              "energy": g["energy"], "steps": g["steps"], "optimal": s["optimal"],
                              "frames": s["frames"], "wall_seconds": s["wall_seconds"],
                              "cmd": " ".join(["python -m hopper_rl.run", *args[:-3]])})
@@ -75,7 +75,7 @@ def main() -> None:
 def report(rows: list[dict], load: str, date: str) -> str:
     oracle = {(r["site"], r["gravity"]): r for r in rows if r["who"] == "oracle"}
     out = [
-        "# Real small bodies: the oracle and `agent=fast` on three sites",
+        "# Real small bodies: the oracle and `agent=tabular` on three sites",
         "",
         f"Measured {date} on `{platform.node()}` ({os.cpu_count()} CPUs, shared by six engineers: "
         f"`uptime` before: `{load}`), with `python experiments/bodies/run.py` "
@@ -110,7 +110,7 @@ def report(rows: list[dict], load: str, date: str) -> str:
                        f"`{r['cmd']}` |")
         else:
             gap = r["energy"] - oracle[(r["site"], r["gravity"])]["energy"]
-            out.append(f"| `{r['site']}` | {costs} | agent=fast | {r['seed']} | {r['energy']:.9f} | {gap:+.2e} | "
+            out.append(f"| `{r['site']}` | {costs} | agent=tabular | {r['seed']} | {r['energy']:.9f} | {gap:+.2e} | "
                        f"{r['steps']} | "
                        f"{'yes' if r['optimal'] else 'NO'} | {r['frames']} | {r['wall_seconds']:.0f} | `{r['cmd']}` |")
     out.append("")

@@ -117,7 +117,7 @@ def replay_state(buffer: TensorDictReplayBuffer) -> dict:
     plain containers (what ``torch.load(weights_only=True)`` reads back).
 
     TorchRL's ``state_dict()`` also holds the whole preallocated storage (``replay.size`` rows,
-    e.g. 500 000 for agent=fast, however few are filled), and ``dumps()`` writes a directory, which
+    e.g. 500 000 for agent=tabular, however few are filled), and ``dumps()`` writes a directory, which
     cannot be replaced atomically with the rest of the checkpoint. So only the filled rows are kept
     (a TensorDict's nested dict of tensors), beside the sampler's state (its max priority, and the
     leaves of the sum and min trees of prioritized replay), the writer's cursor and the sampling

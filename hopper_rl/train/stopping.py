@@ -1,8 +1,8 @@
-"""A sound stopping rule for tabular agents (``eval.stop_rule=fixed_point``, used by agent=fast).
+"""A sound stopping rule for tabular agents (``eval.stop_rule=fixed_point``, used by agent=tabular).
 
 The older rule ("the greedy path and the start's value did not change for k evaluations") can fire
 while a better route's values are still travelling back from the goal: on a 40 x 25 terraced map it
-stopped two seeds of agent=fast on a path of energy 1.25 while the optimum was 1.10. A path that
+stopped two seeds of agent=tabular on a path of energy 1.25 while the optimum was 1.10. A path that
 stays put says nothing about values that have not arrived yet.
 
 This rule stops only on evidence that no better route exists among everything the agent could
@@ -12,13 +12,13 @@ still learn, read off the agent's own experience (never the oracle):
    next cell, the learning reward and whether the move ended the episode. Starting from the
    mission's start cell, the cells reachable through tried, non-terminal moves must have *every*
    action tried: then the agent knows the whole part of the MDP that a path from the start can
-   enter. (Rovers that start anywhere, agent=fast's exploring starts, are only a way to get there:
+   enter. (Rovers that start anywhere, agent=tabular's exploring starts, are only a way to get there:
    a cell that the start cannot reach, say one walled in by cliffs, never holds the stop up.)
 2. **Fixed point.** The Q table is a fixed point of the Bellman optimality backup over those
    transitions: ``|Q(s,a) − (r + γ (1 − terminated) max_a' Q(s',a'))| ≤ tol`` for every tried
    (s, a) in that part.
 
-With γ = 1 and a strictly negative learning reward on every move (agent=fast's step cost), every
+With γ = 1 and a strictly negative learning reward on every move (agent=tabular's step cost), every
 cycle loses reward, so the backup has exactly one fixed point: the optimal Q of the known MDP,
 which by (1) is the true MDP's optimal Q on every cell the start can reach. Its greedy path from
 the start is then optimal for the learning reward. Both checks cost a few table gathers per evaluation.
@@ -26,7 +26,7 @@ the start is then optimal for the learning reward. Both checks cost a few table 
 Waiting for *every* action of every reachable cell to be tried is slow (a rarely visited corner
 holds the stop up for hundreds of thousands of frames), and most untried moves cannot matter. With
 γ = 1 and every move's learning reward at most ``r_max < 0`` (the agent's own reward function:
-agent=fast's step cost), an untried move (s, a) is harmless when even its best case cannot beat the
+agent=tabular's step cost), an untried move (s, a) is harmless when even its best case cannot beat the
 start's value: every path from the start through it first follows tried moves to s (return at most
 ``g(s)``, the best return over tried moves, computed here) and then needs at least
 ``1 + |s' − goal|₁`` more moves (Manhattan distance from the cell it leads to on the grid), so it
