@@ -1,9 +1,17 @@
 # The one config tree behind every entry point (run, plan, evaluate).
 defaults:
+  # the typed schemas of the settings below (hopper_rl/schema.py): a key they lack, or a value of
+  # the wrong type, fails while composing
+  - hopper_schema@env: env
+  - hopper_schema@collector: collector
+  - hopper_schema@eval: eval
+  - hopper_schema@record: record
+  - hopper_schema@checkpoint: checkpoint
   - _self_                    # first: these are defaults that groups (e.g. agent=tabular) may override
   - terrain: discrete
   - replay: prioritized
   - agent: double_dueling     # after replay: an agent (e.g. agent=tabular) may choose its replay
+  - override hydra/help: hopper   # --help: the groups, the most used keys (conf/hydra/help/hopper.yaml)
 
 seed: 0
 threads: 1          # torch threads; 1 is ~18x faster than 2 for these tiny networks on 2 cores

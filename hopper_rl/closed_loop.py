@@ -242,4 +242,6 @@ def _main() -> None:
 
 
 if __name__ == "__main__":
-    _main()
+    from hopper_rl.cli import run_entry
+
+    run_entry(_main)

@@ -246,4 +246,6 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from hopper_rl.cli import run_entry
+
+    run_entry(main)

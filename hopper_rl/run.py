@@ -147,8 +147,10 @@ def main(cfg: DictConfig) -> dict | None:
 
 
 if __name__ == "__main__":
+    from hopper_rl.cli import run_entry
+
     try:
-        main()
+        run_entry(main)
     except KeyboardInterrupt:  # during Hydra's start-up, before main's own handling
         print("interrupted", file=sys.stderr)
         sys.exit(128 + signal.SIGINT)

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import torch
 from helpers import compose_cfg
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.data import Categorical
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler
@@ -39,6 +40,8 @@ SPEC = Categorical(4, shape=(), dtype=torch.int64)
 
 def _agent(name: str, **changes):
     agent = compose_cfg(f"agent={name}").agent
+    if changes:  # as a config built by hand (a notebook's, an old checkpoint's): untyped, so the
+        agent = OmegaConf.create(OmegaConf.to_container(agent))  # factories' own refusals are reached
     for k, v in changes.items():
         agent[k] = v
     return agent

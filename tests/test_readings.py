@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from helpers import compose_cfg
+from hydra.errors import HydraException
 from omegaconf import OmegaConf
 from torch import nn
 from torchrl.envs import check_env_specs
@@ -130,9 +131,12 @@ def test_network_options_are_validated():
         make_qnet(_agent("agent.layers_per_levels=2"), 8)
     with pytest.raises(HopperError, match="agent.dueling_form must be one of"):
         validate(compose_cfg("agent.dueling_form=max"))
-    for bad in ("0", "-1", "1.5", "true"):
+    for bad in ("0", "-1"):
         with pytest.raises(HopperError, match="agent.layers_per_levels must be a positive integer"):
             validate(compose_cfg(f"agent.layers_per_levels={bad}"))
+    for bad in ("1.5", "true"):  # not an integer: the schema refuses it while composing
+        with pytest.raises(HydraException, match=f"Error merging override agent.layers_per_levels={bad}"):
+            compose_cfg(f"agent.layers_per_levels={bad}")
 
 
 @pytest.mark.parametrize("override", ["agent.dueling_form=paper", "agent.layers_per_levels=2",

@@ -128,7 +128,7 @@ CELL_CASES = {  # overrides (on the 6 x 6 detour map) -> expected message
 }
 SETTING_CASES = {  # override (on TINY) -> expected message
     "agent.lr=-1": "agent.lr must be positive", "agent.lr=0": "agent.lr must be positive",
-    "agent.lr=abc": "agent.lr must be a number", "agent.lr=nan": "agent.lr must be a finite number",
+    "agent.lr=nan": "agent.lr must be a finite number",
     "agent.batch_size=30000": "larger than the replay memory", "agent.batch_size=0": "agent.batch_size must be >= 1",
     "replay.size=0": "replay.size must be >= 1",
     "agent.eps_init=1.5": "agent.eps_init must be in [0, 1]", "agent.eps_init=-0.1": "agent.eps_init must be in [0, 1]",
@@ -137,7 +137,6 @@ SETTING_CASES = {  # override (on TINY) -> expected message
     "agent.gamma=-0.5": "agent.gamma must be in (0, 1]",
     "collector.total_frames=0": "collector.total_frames must be > 0",
     "collector.total_frames=-100": "collector.total_frames must be > 0",
-    "collector.total_frames=2.5": "collector.total_frames must be an integer",
     "agent.target_update_interval=0": "agent.target_update_interval must be >= 1",
     "agent.hidden=[15,0]": "agent.hidden must list positive layer sizes",
     "env.num_envs=0": "env.num_envs must be >= 1", "env.max_steps=0": "env.max_steps must be >= 1",
@@ -146,9 +145,11 @@ SETTING_CASES = {  # override (on TINY) -> expected message
     "checkpoint.every_frames=-1": "checkpoint.every_frames must be >= 0", "record.mode=loud": "record.mode",
     "resume=maybe": "resume must be true or false",
 }
-HYDRA_CASES = {  # Hydra's own messages: readable, exit 1
-    "agent=nope": "Could not find 'agent/nope'", "replay=nope": "Could not find 'replay/nope'",
+HYDRA_CASES = {  # refused while composing (the typed schemas, hopper_rl/schema.py): Hydra's message on one line, exit 2
+    "agent=nope": "agent=nope: no such option", "replay=nope": "replay=nope: no such option",
     "nope=1": "Could not override 'nope'", "agent.nope=1": "Could not override 'agent.nope'",
+    "agent.lr=abc": "agent.lr=abc: Value 'abc' of type 'str' could not be converted to Float",
+    "collector.total_frames=2.5": "Value '2.5' of type 'float' could not be converted to Integer",
 }
 
 
@@ -166,7 +167,7 @@ def _bad_input_cases(d: Path) -> dict[str, tuple[list[str], str, int]]:
     for override, message in SETTING_CASES.items():
         cases[override] = ([*TINY, override], message, 2)
     for override, message in HYDRA_CASES.items():
-        cases[override] = ([*TINY, override], message, 1)
+        cases[override] = ([*TINY, override], message, 2)
     return cases
 
 
@@ -209,6 +210,18 @@ def test_bad_input_in_process(tmp_path, case):
     with pytest.raises(HopperError) as err:
         prepare(compose_cfg(*overrides))
     assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("case", sorted(HYDRA_CASES))
+def test_bad_input_refused_while_composing_in_process(tmp_path, case):
+    from hydra.errors import HydraException
+
+    from hopper_rl.cli import one_line
+
+    overrides, message, _ = _bad_input_cases(tmp_path)[case]
+    with pytest.raises(HydraException) as err:
+        compose_cfg(*overrides)
+    assert message in one_line(err.value) and "\n" not in one_line(err.value)
 
 
 @pytest.mark.parametrize("case", CLI_INPUT_IDS)

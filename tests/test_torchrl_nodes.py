@@ -15,7 +15,8 @@ import hydra
 import pytest
 import torch
 from helpers import compose_cfg
-from omegaconf import OmegaConf
+from hydra.errors import HydraException
+from omegaconf import DictConfig, OmegaConf, open_dict
 from torchrl.data import Categorical, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler, RandomSampler
 from torchrl.data.replay_buffers.storages import LazyTensorStorage
@@ -82,9 +83,8 @@ def test_the_buffer_is_built_from_the_sampler_and_storage_nodes():
 
 
 def test_a_node_that_cannot_express_a_setting_is_refused():
-    cfg = compose_cfg("replay=prioritized")
-    OmegaConf.set_struct(cfg, False)
-    cfg.replay.torchrl.sampler.temperature = 2.0  # not a field of TorchRL's PrioritizedSamplerConfig
+    # not a field of TorchRL's PrioritizedSamplerConfig (added with `+`: our schema lists only what conf/ sets)
+    cfg = compose_cfg("replay=prioritized", "+replay.torchrl.sampler.temperature=2.0")
     no_field = r"^replay.torchrl.sampler: Key 'temperature' not in 'PrioritizedSamplerConfig'$"
     with pytest.raises(HopperError, match=no_field):
         make_replay(cfg.replay, batch_size=8)
@@ -95,8 +95,8 @@ def test_a_node_that_cannot_express_a_setting_is_refused():
     cfg.replay.torchrl.sampler._target_ = "torchrl.data.replay_buffers.PrioritizedSampler"
     with pytest.raises(HopperError, match=r"^replay.torchrl.sampler: could not build torchrl.data.replay_buffers.Prio"):
         make_replay(cfg.replay, batch_size=8)  # TorchRL's node has no alpha or beta of its own
-    OmegaConf.set_struct(cfg, False)
-    cfg.replay.torchrl.sampler.update(max_capacity=64, alpha=0.6, beta=0.4)
+    with open_dict(cfg.replay.torchrl.sampler):  # fields the uniform schema's sampler node does not have
+        cfg.replay.torchrl.sampler.update(max_capacity=64, alpha=0.6, beta=0.4)
     with pytest.raises(HopperError, match=r"^replay.kind=uniform but replay.torchrl.sampler builds PrioritizedSampl"):
         make_replay(cfg.replay, batch_size=8)
     cfg = compose_cfg("agent.torchrl.loss.delay_value=false")
@@ -134,10 +134,17 @@ def test_the_loss_and_target_updater_are_built_from_their_nodes():
 
 
 def test_inputs_refuse_a_config_without_its_torchrl_nodes():
+    def without(key: str) -> DictConfig:  # e.g. a checkpoint's config from before the nodes (untyped)
+        cfg = OmegaConf.create(OmegaConf.to_container(compose_cfg()))
+        del cfg[key.split(".")[0]][key.split(".")[1]]
+        return cfg
+
     with pytest.raises(HopperError, match=r"^agent.torchrl is missing: the config names no TorchRL nodes"):
-        validate(compose_cfg("~agent.torchrl"))
+        validate(without("agent.torchrl"))
     with pytest.raises(HopperError, match=r"^replay.torchrl is missing"):
-        validate(compose_cfg("~replay.torchrl"))
+        validate(without("replay.torchrl"))
+    with pytest.raises(HydraException, match=r"Error merging override ~agent.torchrl"):  # the schema needs it
+        compose_cfg("~agent.torchrl")
     with pytest.raises(HopperError, match=r"^replay.torchrl: "):  # an interpolation that cannot resolve
         validate(compose_cfg("replay.torchrl.storage.max_size=${replay.nothing}"))
 

@@ -1,5 +1,6 @@
 # The paper's DQN (§3.2, Table 2). double / dueling variants compose this file.
 defaults:
+  - /hopper_schema/agent/dqn@_here_   # the typed schema of these keys (hopper_rl/schema.py)
   - torchrl: dqn           # agent.torchrl: the TorchRL nodes the learner is built from (conf/agent/torchrl/dqn.yaml)
   - _self_
 

@@ -7,6 +7,7 @@
 # configuration. Its old name `agent=fast` (conf/agent/fast.yaml) is a deprecated alias.
 defaults:
   - /preset: tabular
+  - /hopper_schema/agent/tabular@_here_   # the typed schema of these keys (hopper_rl/schema.py)
   - torchrl: dqn           # agent.torchrl: the TorchRL nodes the learner is built from
   - _self_
 

@@ -1,4 +1,8 @@
 # Prioritized experience replay (Eq. 16-17) on TorchRL's C++ sum tree. Priority = |TD error|^alpha.
+defaults:
+  - /hopper_schema/replay/prioritized@_here_   # the typed schema of these keys (hopper_rl/schema.py)
+  - _self_
+
 kind: prioritized
 size: 20000
 alpha: 0.6

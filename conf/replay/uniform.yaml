@@ -1,3 +1,7 @@
+defaults:
+  - /hopper_schema/replay/uniform@_here_   # the typed schema of these keys (hopper_rl/schema.py)
+  - _self_
+
 kind: uniform
 size: 20000               # replay memory (Table 2)
 

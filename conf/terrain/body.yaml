@@ -2,6 +2,10 @@
 #   terrain=body terrain.body=67P terrain.site=[lat,lon] terrain.window=1500 terrain.l=50
 # body: 67P | ida | phobos | deimos | gaspra | vesta | moon. window (m, a side) and l (bouncing
 # height, m) default per body; start/goal null: the ends of the window's longest route.
+defaults:
+  - /hopper_schema/terrain/body@_here_   # the typed schema of these keys (hopper_rl/schema.py)
+  - _self_
+
 _target_: hopper_rl.terrain.body.body_terrain
 body: 67P
 site: [0, 0]
