@@ -1,7 +1,9 @@
 """MkDocs hooks (mkdocs.yml ``hooks:``), run by ``make docs`` at build time.
 
-- ``config.md``: the configuration reference, generated from ``conf/`` (every config group, every
-  option, every key with its default and the comment beside it), so it cannot drift from the YAML.
+- ``config.md``: the configuration reference, generated from ``conf/`` and the typed schemas
+  (``hopper_rl/schema.py``): every config group, every option, every key with its type, its default
+  and the comment beside it. A file that names its schema must set exactly the schema's keys, or the
+  build fails: the page cannot drift from the YAML or the schemas.
 - The repository's own result pages, added under their repository paths (``experiments/``,
   ``benchmarks/results/``, ``checkpoints/README.md``, ``analysis/README.md``) with the figures and
   files they link to: they stay where they are in the repository and their relative links work in
@@ -163,8 +165,73 @@ def _code(text: str) -> str:
     return f"`` {text} ``" if "`" in text else f"`{text}`"
 
 
+def _schema_types(rel: str, parsed: dict[str, Any]) -> tuple[dict[str, str], set[str] | None, bool]:
+    """The type of each key of a conf file, from the schemas its defaults list names
+    (hopper_rl/schema.py); the top-level blocks they cover (None: the whole file); and whether the
+    file names a schema itself (then it must set every field of it, and no other key there)."""
+    from hopper_rl import schema
+
+    types: dict[str, str] = {}
+    scope: set[str] | None = set()
+    names_one = False
+    for value, _ in parsed["defaults"]:
+        m = re.fullmatch(rf"/?{schema.GROUP}(?:/(?P<sub>[\w/]+))?/(?P<name>\w+)@_here_", value)
+        top = re.fullmatch(rf"{schema.GROUP}@(?P<pkg>\w+): (?P<name>\w+)", value)
+        if m:
+            group = schema.GROUP + (f"/{m['sub']}" if m["sub"] else "")
+            types.update(_typed_keys(schema.SCHEMAS[(group, m["name"])], ""))
+            scope, names_one = None, True
+        elif top:
+            types.update(_typed_keys(schema.SCHEMAS[(schema.GROUP, top["name"])], top["pkg"] + "."))
+            if scope is not None:
+                scope.add(top["pkg"])
+            names_one = True
+    if rel == "config.yaml":  # the top-level scalars (not a stored schema: see RunTop)
+        types.update(_typed_keys(schema.RunTop, ""))
+    if rel.startswith("agent/torchrl/"):  # its keys are the agent schema's `torchrl` block
+        types.update(_typed_keys(schema.AgentTorchRL, ""))
+        scope, names_one = None, True
+    return types, scope, names_one
+
+
+def _typed_keys(cls: type, prefix: str) -> dict[str, str]:
+    """Every key of a schema with its type; a nested schema's key with the schema's name."""
+    from dataclasses import fields
+
+    from hopper_rl import schema
+
+    out = dict(schema.schema_fields(cls, prefix))
+    for f in fields(cls):
+        inner = schema._schema_of(f.type)
+        if inner is not None:
+            out.setdefault(prefix + f.name, inner.__name__)
+            out.update({k: v for k, v in _typed_keys(inner, f"{prefix}{f.name}.").items() if k not in out})
+    return out
+
+
+def _check_drift(rel: str, parsed: dict[str, Any], types: dict[str, str], scope: set[str] | None) -> None:
+    """A file that names its schema sets exactly the schema's keys (the YAML holds every value)."""
+    # blocks another defaults entry fills (agent/dqn.yaml's `torchrl: dqn`: agent.torchrl) are its file's
+    elsewhere = [m[1] for v, _ in parsed["defaults"] if (m := re.fullmatch(r"(\w+): \w+", v))]
+
+    def covered(key: str) -> bool:
+        return (scope is None or key.split(".")[0] in scope) and key.split(".")[0] not in elsewhere
+
+    flow = [k["key"] for k in parsed["keys"] if k["leaf"] and isinstance(k["value"], dict)]
+    set_keys = {k["key"] for k in parsed["keys"]}
+    untyped = sorted(k["key"] for k in parsed["keys"] if k["leaf"] and covered(k["key"]) and k["key"] not in types)
+    unset = sorted(k for k in types if covered(k) and k not in set_keys
+                   and not any(k.startswith(f + ".") for f in flow))
+    if untyped or unset:
+        raise ValueError(f"docs/hooks.py: conf/{rel} and its schema differ: keys without a type {untyped}, "
+                         f"schema keys the file does not set {unset}")
+
+
 def _section(title: str, rel: str, parsed: dict[str, Any], level: int) -> list[str]:
     out = [f"{'#' * level} {title}", "", f"`conf/{rel}`", ""]
+    types, scope, names_one = _schema_types(rel, parsed)
+    if names_one:
+        _check_drift(rel, parsed, types, scope)
     if parsed["header"]:
         out += [_cell(parsed["header"]), ""]
     if parsed["package"]:
@@ -173,10 +240,11 @@ def _section(title: str, rel: str, parsed: dict[str, Any], level: int) -> list[s
         out += ["Defaults list: " + "; ".join(
             _code(v) + (f" ({_cell(c)})" if c else "") for v, c in parsed["defaults"]) + ".", ""]
     if parsed["keys"]:
-        out += ["| key | default | what it is |", "|---|---|---|"]
+        out += ["| key | type | default | what it is |", "|---|---|---|---|"]
         for k in parsed["keys"]:
             shown = _code(_show(k["value"])) if k["leaf"] else ""
-            out.append(f"| `{k['key']}` | {shown} | {_cell(k['comment'])} |")
+            kind = _code(types[k["key"]]) if k["key"] in types else ""
+            out.append(f"| `{k['key']}` | {kind} | {shown} | {_cell(k['comment'])} |")
         out.append("")
     return out
 
@@ -186,10 +254,27 @@ def config_reference() -> str:
     out = [
         "# Configuration reference",
         "",
-        "Generated from the YAML files under `conf/` when the site is built (`docs/hooks.py`): every",
-        "entry point's config, every config group with each of its options, every key with its",
-        "default and the comment beside it in the file. Edit the YAML files, not this page. How the",
-        "groups fit together, and which keys never change what is learned: [Agents and training](agents.md).",
+        "Generated from the YAML files under `conf/` and the typed schemas of `hopper_rl/schema.py`",
+        "when the site is built (`docs/hooks.py`): every entry point's config, every config group with",
+        "each of its options, every key with its type, its default and the comment beside it in the",
+        "file. A file that names its schema must set exactly the schema's keys, or the build fails. Edit",
+        "the YAML files and the schemas, not this page. How the groups fit together, and which keys",
+        "never change what is learned: [Agents and training](agents.md).",
+        "",
+        "Every group composes onto its schema (a dataclass in Hydra's ConfigStore, group",
+        "`hopper_schema/...`), so a key the schema lacks (`agent.lrr=0.1`) or a value of the wrong type",
+        "(`env.num_envs=x`) is refused while the config is composed: one line, exit status 2, with the",
+        "closest valid name (`did you mean agent.lr?`); so is a group option that does not exist",
+        "(`terrain=b`: `did you mean terrain=B?`). A key a schema does not list is still added with",
+        "`+` (`+agent.init=pretrained`). What types cannot say (ranges, choices, rules across keys)",
+        "is checked next to each schema before a run starts. `--help` of every entry point lists the",
+        "groups and the most used keys with their types and values.",
+        "",
+        "Renamed options (the old names are deprecated aliases for one release: they compose to the",
+        "same config and print one warning line): `agent=fast` -> `agent=tabular`, `+preset=fast` ->",
+        "`+preset=tabular`. `+exp=perturb1pct` .. `perturb4pct` are `+exp=perturb` (terrain B,",
+        "perturbation seed 2020) at 1-4 % (`+exp=perturb terrain.perturb.percent=N`); note that",
+        "`+exp=terrainB terrain.perturb.percent=4` keeps terrain B's seed 0, another map.",
         "",
         "Set a key with `key=value` (`agent.lr=0.001`), pick a group's option with `group=option`",
         "(`terrain=B`), add an experiment or preset with `+exp=NAME` / `+preset=NAME`, and a key a",
