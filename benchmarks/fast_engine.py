@@ -1,7 +1,7 @@
-"""The tabular agent (``agent=fast``, the fixed-point stop) in the one engine against the
+"""The tabular agent (``agent=tabular``, the fixed-point stop) in the one engine against the
 single-seed TorchRL loop it replaced, side by side (a benchmark, not a test).
 
-Each row trains ``agent=fast`` on one map to its sound stop (``eval.stop_rule=fixed_point``) in a
+Each row trains ``agent=tabular`` on one map to its sound stop (``eval.stop_rule=fixed_point``) in a
 fresh process: frames and wall seconds to the stop, and whether the greedy path is the oracle's
 min-energy optimum. ``--baseline-src DIR`` runs the same settings through the loop
 (``hopper_rl.train.loop.train``) of the checkout in DIR (e.g. a ``git worktree`` of commit
@@ -34,7 +34,7 @@ sys.path.insert(0, "tests")
 from helpers import compose_cfg
 from hopper_rl.train.inputs import prepare
 impl, terrain, seed = sys.argv[1], sys.argv[2], int(sys.argv[3])
-cfg = compose_cfg("agent=fast", f"terrain={terrain}", f"seed={seed}")
+cfg = compose_cfg("agent=tabular", f"terrain={terrain}", f"seed={seed}")
 if impl == "loop":
     from hopper_rl.train.loop import train as run
 else:
@@ -80,7 +80,7 @@ def main() -> None:
         f"`python benchmarks/fast_engine.py --terrains {' '.join(args.terrains)} --seeds "
         f"{' '.join(map(str, args.seeds))}" + (" --baseline-src <worktree of 7dc2103>`" if args.baseline_src else "`"),
         "",
-        "`agent=fast` (256 rovers, exploring starts, Q table, learning reward, duplicate weights, SGD), "
+        "`agent=tabular` (256 rovers, exploring starts, Q table, learning reward, duplicate weights, SGD), "
         "`eval.stop_rule=fixed_point` (hopper_rl/train/stopping.py). Frames and seconds to the stop.",
         "",
         "| terrain | seed | loop frames | loop s | engine frames | engine s | time ratio | optimal (loop / engine) |",

@@ -1,4 +1,4 @@
-"""The engine's settings beyond the paper's agent: Q tables (``agent=fast``: learning reward,
+"""The engine's settings beyond the paper's agent: Q tables (``agent=tabular``: learning reward,
 duplicate weights, the fixed-point stop), several rovers per agent, several steps per batch, the
 stopping rules per agent of a group, and the greedy-path cap."""
 
@@ -22,12 +22,12 @@ from hopper_rl.errors import HopperError
 from hopper_rl.train.engine import Learners, Rovers, job_status, train, train_group
 from hopper_rl.train.inputs import prepare
 
-FAST = ("agent=fast", "collector.total_frames=200000", "eval.every_frames=2048", "agent.learning_starts=256",
+FAST = ("agent=tabular", "collector.total_frames=200000", "eval.every_frames=2048", "agent.learning_starts=256",
         "agent.batch_size=256")
 
 
 def test_stacked_tables_are_k_q_tables_and_round_trip():
-    tables = [make_qnet(compose_cfg("agent=fast").agent, 1, num_states=n) for n in (6, 9, 4)]
+    tables = [make_qnet(compose_cfg("agent=tabular").agent, 1, num_states=n) for n in (6, 9, 4)]
     with torch.no_grad():
         for k, t in enumerate(tables):
             t.q.copy_(torch.randn(t.q.shape, generator=torch.Generator().manual_seed(k)))
@@ -36,7 +36,7 @@ def test_stacked_tables_are_k_q_tables_and_round_trip():
     out = stacked(cells)
     for k, t in enumerate(tables):
         assert torch.equal(out[k], t(cells[k]))
-        copy_ = make_qnet(compose_cfg("agent=fast").agent, 1, num_states=t.q.shape[0])
+        copy_ = make_qnet(compose_cfg("agent=tabular").agent, 1, num_states=t.q.shape[0])
         copy_.load_state_dict(stacked.state_dict_of(k))  # the checkpoint format loads into make_qnet
         assert torch.equal(copy_.q, t.q)
     assert torch.equal(stacked.flat_from([stacked.state_dict_of(k) for k in range(3)]), stacked.flat.detach())
@@ -55,10 +55,10 @@ def test_batched_duplicate_weights_are_the_single_agents_per_agent():
 
 
 def test_one_table_update_is_torchrls_dqnloss_with_the_duplicate_weights(tmp_path):
-    # Three agents' Q tables with agent=fast's learning reward, summed L2 loss, SGD and duplicate
+    # Three agents' Q tables with agent=tabular's learning reward, summed L2 loss, SGD and duplicate
     # weights: one engine update, redone per agent with TorchRL's DQNLoss on the agent's own
     # QTable and the loop's weight_duplicates: same loss, same new table.
-    jobs = _jobs(tmp_path, [0, 1, 2], "agent=fast", "agent.target_update_interval=1000", "agent.batch_size=64")
+    jobs = _jobs(tmp_path, [0, 1, 2], "agent=tabular", "agent.target_update_interval=1000", "agent.batch_size=64")
     rovers = Rovers(jobs)
     ln = Learners(jobs, rovers)
     gen = torch.Generator().manual_seed(3)
@@ -104,7 +104,7 @@ def test_one_table_update_is_torchrls_dqnloss_with_the_duplicate_weights(tmp_pat
 
 
 def test_fast_agent_in_the_engine_stops_at_the_min_energy_optimum(tmp_path):
-    # agent=fast on the 6 x 6 detour map: the fixed-point rule stops it once the table is a Bellman
+    # agent=tabular on the 6 x 6 detour map: the fixed-point rule stops it once the table is a Bellman
     # fixed point over every move that could matter, and its greedy path is the oracle's optimum.
     cfg = compose_cfg(*TINY, *FAST)
     summary = train(cfg, tmp_path, "fast", prepare(cfg))

@@ -35,7 +35,7 @@ from hopper_rl.train.engine import TrainingInterrupted, train
 from hopper_rl.train.inputs import prepare
 
 RERUN_CLI = Path(sys.executable).with_name("rerun")
-TIMING = ("wall_seconds", "frames_per_second")
+TIMING = ("wall_seconds", "frames_per_second", "vectorized")  # vectorized: the group's aggregate frames/s
 RESULT_FILES = ("summary.json", "checkpoint.pt", "episodes.csv", "evals.csv", "recording.rrd")
 # small but complete: learning, target copies (every 20 updates), ε annealing, evaluations
 PAPER_SMALL = ["collector.total_frames=120", "agent.learning_starts=40", "eval.every_frames=40",
@@ -128,7 +128,7 @@ CELL_CASES = {  # overrides (on the 6 x 6 detour map) -> expected message
 }
 SETTING_CASES = {  # override (on TINY) -> expected message
     "agent.lr=-1": "agent.lr must be positive", "agent.lr=0": "agent.lr must be positive",
-    "agent.lr=abc": "agent.lr must be a number", "agent.lr=nan": "agent.lr must be a finite number",
+    "agent.lr=nan": "agent.lr must be a finite number",
     "agent.batch_size=30000": "larger than the replay memory", "agent.batch_size=0": "agent.batch_size must be >= 1",
     "replay.size=0": "replay.size must be >= 1",
     "agent.eps_init=1.5": "agent.eps_init must be in [0, 1]", "agent.eps_init=-0.1": "agent.eps_init must be in [0, 1]",
@@ -137,7 +137,6 @@ SETTING_CASES = {  # override (on TINY) -> expected message
     "agent.gamma=-0.5": "agent.gamma must be in (0, 1]",
     "collector.total_frames=0": "collector.total_frames must be > 0",
     "collector.total_frames=-100": "collector.total_frames must be > 0",
-    "collector.total_frames=2.5": "collector.total_frames must be an integer",
     "agent.target_update_interval=0": "agent.target_update_interval must be >= 1",
     "agent.hidden=[15,0]": "agent.hidden must list positive layer sizes",
     "env.num_envs=0": "env.num_envs must be >= 1", "env.max_steps=0": "env.max_steps must be >= 1",
@@ -146,9 +145,11 @@ SETTING_CASES = {  # override (on TINY) -> expected message
     "checkpoint.every_frames=-1": "checkpoint.every_frames must be >= 0", "record.mode=loud": "record.mode",
     "resume=maybe": "resume must be true or false",
 }
-HYDRA_CASES = {  # Hydra's own messages: readable, exit 1
-    "agent=nope": "Could not find 'agent/nope'", "replay=nope": "Could not find 'replay/nope'",
+HYDRA_CASES = {  # refused while composing (the typed schemas, hopper_rl/schema.py): Hydra's message on one line, exit 2
+    "agent=nope": "agent=nope: no such option", "replay=nope": "replay=nope: no such option",
     "nope=1": "Could not override 'nope'", "agent.nope=1": "Could not override 'agent.nope'",
+    "agent.lr=abc": "agent.lr=abc: Value 'abc' of type 'str' could not be converted to Float",
+    "collector.total_frames=2.5": "Value '2.5' of type 'float' could not be converted to Integer",
 }
 
 
@@ -166,7 +167,7 @@ def _bad_input_cases(d: Path) -> dict[str, tuple[list[str], str, int]]:
     for override, message in SETTING_CASES.items():
         cases[override] = ([*TINY, override], message, 2)
     for override, message in HYDRA_CASES.items():
-        cases[override] = ([*TINY, override], message, 1)
+        cases[override] = ([*TINY, override], message, 2)
     return cases
 
 
@@ -211,6 +212,18 @@ def test_bad_input_in_process(tmp_path, case):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("case", sorted(HYDRA_CASES))
+def test_bad_input_refused_while_composing_in_process(tmp_path, case):
+    from hydra.errors import HydraException
+
+    from hopper_rl.cli import one_line
+
+    overrides, message, _ = _bad_input_cases(tmp_path)[case]
+    with pytest.raises(HydraException) as err:
+        compose_cfg(*overrides)
+    assert message in one_line(err.value) and "\n" not in one_line(err.value)
+
+
 @pytest.mark.parametrize("case", CLI_INPUT_IDS)
 def test_bad_input_fails_cleanly(cli_input_runs, case):
     _check_failed_cleanly(*cli_input_runs[case])
@@ -251,7 +264,7 @@ def good_checkpoints(tmp_path_factory):
     d = tmp_path_factory.mktemp("checkpoints")
     onehot, table = d / "onehot", d / "table"
     train(compose_cfg("agent=dqn", "replay=uniform", *TINY, *PAPER_SMALL, "env.observation=onehot"), onehot)
-    train(compose_cfg("agent=fast", *TINY, *FAST_SMALL), table)
+    train(compose_cfg("agent=tabular", *TINY, *FAST_SMALL), table)
     return onehot / "checkpoint.pt", table / "checkpoint.pt"
 
 
@@ -356,12 +369,12 @@ def test_bad_checkpoint_cli_all(bad_checkpoints, case):
 # =============================================================================================
 # Determinism: same config and seed, same summary, for every agent x replay
 # =============================================================================================
-COMBOS = [(a, r) for a in ("dqn", "double", "dueling", "double_dueling", "fast") for r in ("uniform", "prioritized")]
+COMBOS = [(a, r) for a in ("dqn", "double", "dueling", "double_dueling", "tabular") for r in ("uniform", "prioritized")]
 
 
 @pytest.mark.parametrize("agent,replay", COMBOS)
 def test_same_config_and_seed_same_summary(tmp_path, agent, replay):
-    args = [f"agent={agent}", f"replay={replay}", *TINY, *(FAST_SMALL if agent == "fast" else PAPER_SMALL)]
+    args = [f"agent={agent}", f"replay={replay}", *TINY, *(FAST_SMALL if agent == "tabular" else PAPER_SMALL)]
     cfg = compose_cfg(*args)
     assert cfg.replay.kind == replay and cfg.agent.name == agent
     a, b = train(cfg, tmp_path / "a"), train(cfg, tmp_path / "b")
@@ -388,8 +401,8 @@ RESUME_CASES = {
                                          (signal.SIGINT,), 1),
     "dqn, 4 rovers from random starts, SIGTERM": (["agent=dqn", "replay=uniform", *PAPER_SMALL, "env.num_envs=4",
                                                    "env.start_mode=random"], (signal.SIGTERM,), 1),
-    "fast, uniform, interrupted twice": (["agent=fast", *FAST_SMALL, *NO_STOP], (signal.SIGINT,), 2),
-    "fast, prioritized, SIGTERM": (["agent=fast", "replay=prioritized", *FAST_SMALL, *NO_STOP],
+    "fast, uniform, interrupted twice": (["agent=tabular", *FAST_SMALL, *NO_STOP], (signal.SIGINT,), 2),
+    "fast, prioritized, SIGTERM": (["agent=tabular", "replay=prioritized", *FAST_SMALL, *NO_STOP],
                                    (signal.SIGTERM,), 1),
     # issue 11's readings: the segment sampler's trees and generator, the env's slip draws
     "paper readings (segments, slip, Eq. 14 head, layers per level), SIGINT": (
@@ -500,9 +513,9 @@ def test_resume_refuses_what_does_not_match(interrupted_run, case):
         message = "the terrain differs from the checkpoint's"
     elif case == "resume state damaged":  # e.g. written by another version of the code
         ckpt = torch.load(run / "checkpoint.pt", weights_only=True)
-        del ckpt["resume"]["replay"]
+        del ckpt["resume"]["learner"]
         torch.save(ckpt, run / "checkpoint.pt")
-        message = "damaged or incompatible checkpoint (KeyError: 'replay')"
+        message = "damaged or incompatible checkpoint (KeyError: 'learner')"
     else:
         lines = (run / "episodes.csv").read_text().splitlines(keepends=True)
         (run / "episodes.csv").write_text("".join(lines[:1]))  # the header only
@@ -515,7 +528,7 @@ def test_resume_refuses_what_does_not_match(interrupted_run, case):
 
 
 def test_resume_of_a_finished_run_changes_nothing(tmp_path):
-    args = ["agent=fast", *TINY, *FAST_SMALL]
+    args = ["agent=tabular", *TINY, *FAST_SMALL]
     first = train(compose_cfg(*args), tmp_path)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     assert train(compose_cfg(*args, "resume=true"), tmp_path) == first
@@ -526,7 +539,7 @@ def test_resume_of_a_finished_run_changes_nothing(tmp_path):
 
 
 def test_resume_without_checkpoint_starts_fresh(tmp_path, capfd):
-    args = ["agent=fast", *TINY, *FAST_SMALL]
+    args = ["agent=tabular", *TINY, *FAST_SMALL]
     s = train(compose_cfg(*args, "resume=true"), tmp_path / "new")
     assert s["resumes"] == 0 and "starting from the beginning" in capfd.readouterr().err
 

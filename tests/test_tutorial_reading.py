@@ -258,7 +258,6 @@ def test_the_engine_raises_beta_once_per_learning_step(tmp_path, monkeypatch):
 # -- checks, the loop's refusals, the preset ----------------------------------------------------------------
 @pytest.mark.parametrize(("override", "message"), [
     ("agent.weight_init=xavier", "agent.weight_init must be one of"),
-    ("agent.terminal_mask=maybe", "agent.terminal_mask must be true or false"),
     ("replay.priority_clip=0", "replay.priority_clip must be > 0 or null, got 0"),
     ("replay.beta_increment=-0.001", "replay.beta_increment must be > 0 or null"),
     ("replay.new_priority=max", "replay.new_priority must be one of"),
@@ -266,6 +265,12 @@ def test_the_engine_raises_beta_once_per_learning_step(tmp_path, monkeypatch):
 def test_bad_tutorial_settings_are_one_line_errors(override, message):
     with pytest.raises(HopperError, match=message):
         validate(_cfg(override))
+
+
+def test_a_non_boolean_terminal_mask_fails_at_composition():
+    # agent.terminal_mask is typed bool in the agent's schema (hopper_rl/schema.py): Hydra refuses it
+    with pytest.raises(Exception, match="terminal_mask"):
+        _cfg("agent.terminal_mask=maybe")
 
 
 def test_per_settings_on_a_uniform_memory_are_refused():

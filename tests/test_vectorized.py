@@ -530,7 +530,7 @@ def test_settings_the_engine_does_not_run_are_refused_not_ignored(override):
 
     check_supported(compose_cfg("record.mode=save"))  # the paper's agent, recorded, runs
     for fine in (("replay=uniform", "agent.lr=0.01"), ("agent=dqn", "replay.alpha=0.3", "agent.optimizer=adam"),
-                 ("agent=fast",), ("env.num_envs=2", "collector.steps_per_batch=3"),
+                 ("agent=tabular",), ("env.num_envs=2", "collector.steps_per_batch=3"),
                  ("eval.stop_rule=fixed_point", "eval.value_tol=0.01", "eval.max_steps=0"),
                  ("eval.stop_when_stable=3",)):
         check_supported(compose_cfg(*fine))  # the keys the TorchRL nodes derive from may change

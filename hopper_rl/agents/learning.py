@@ -1,5 +1,5 @@
 """What the agent learns from besides the environment's reward: the learning reward (a collector
-``postproc``) and the duplicate weights of a Q table's minibatch (agent=fast)."""
+``postproc``) and the duplicate weights of a Q table's minibatch (agent=tabular)."""
 
 from __future__ import annotations
 

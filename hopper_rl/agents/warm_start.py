@@ -1,7 +1,7 @@
 """``agent.init=PATH``: start an agent's Q network from a pre-trained one instead of from scratch.
 
 - A planner checkpoint (``python -m hopper_rl.pretrain``, or ``pretrained`` for the committed
-  ``checkpoints/pretrained.pt``) into a Q table (``agent.table``, e.g. ``agent=fast``): the planner
+  ``checkpoints/pretrained.pt``) into a Q table (``agent.table``, e.g. ``agent=tabular``): the planner
   plans on the run's map with the rewards the agent learns from (``agent.learning_reward`` if set,
   else ``env.reward``), and its action values for every cell become the table. The table then starts
   at (or next to) the fixed point the agent's own updates seek, and learning goes on from there.
@@ -72,7 +72,7 @@ def warm_start(qnet: torch.nn.Module, init: str | Path, terrain: Terrain, agent:
     if is_planner_file(path):
         if not isinstance(qnet, QTable):
             raise HopperError("agent.init: a planner checkpoint initialises a Q table (agent.table=true, "
-                              "env.observation=index, e.g. agent=fast)")
+                              "env.observation=index, e.g. agent=tabular)")
         if float(getattr(terrain, "cost_scale", 1.0) or 1.0) != 1.0:
             raise HopperError("agent.init: a planner checkpoint cannot warm-start a terrain with a cost scale")
         planner, _ = load_planner(path)

@@ -3,7 +3,7 @@
 Every entry point trains here. ``python -m hopper_rl.run +exp=...`` is a group of one
 (:func:`train`); ``python -m hopper_rl.run -m ... seed='range(16)' hydra/launcher=vectorized``
 hands the sweep's jobs to :func:`train_group` (through the launcher plugin in ``hydra_plugins/``)
-as groups of K agents; ``agent=fast`` is the same engine with Q tables. Each job keeps its own run
+as groups of K agents; ``agent=tabular`` is the same engine with Q tables. Each job keeps its own run
 directory (``summary.json``, ``episodes.csv``, ``evals.csv``, ``checkpoint.pt``, ``recording.rrd``).
 
 A step, once for all K agents and their N = ``env.num_envs`` rovers each (:meth:`_GroupRun.loop`):
