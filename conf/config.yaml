@@ -1,9 +1,17 @@
 # The one config tree behind every entry point (run, plan, evaluate).
 defaults:
-  - _self_                    # first: these are defaults that groups (e.g. agent=fast) may override
+  # the typed schemas of the settings below (hopper_rl/schema.py): a key they lack, or a value of
+  # the wrong type, fails while composing
+  - hopper_schema@env: env
+  - hopper_schema@collector: collector
+  - hopper_schema@eval: eval
+  - hopper_schema@record: record
+  - hopper_schema@checkpoint: checkpoint
+  - _self_                    # first: these are defaults that groups (e.g. agent=tabular) may override
   - terrain: discrete
   - replay: prioritized
-  - agent: double_dueling     # after replay: an agent (e.g. agent=fast) may choose its replay
+  - agent: double_dueling     # after replay: an agent (e.g. agent=tabular) may choose its replay
+  - override hydra/help: hopper   # --help: the groups, the most used keys (conf/hydra/help/hopper.yaml)
 
 seed: 0
 threads: 1          # torch threads; 1 is ~18x faster than 2 for these tiny networks on 2 cores
@@ -62,6 +70,8 @@ hydra:
         item_sep: ","
         exclude_keys: [hydra.run.dir, hydra.sweep.dir, progress, resume]   # a resumed run keeps its name
   callbacks:
+    deprecated_names:         # one warning line per deprecated option chosen (agent=fast: agent=tabular)
+      _target_: hopper_rl.config.DeprecatedNames
     sweep_report:             # a sweep reports its jobs that failed on bad input, and exits 2 if any did
       _target_: hopper_rl.run.SweepReport
     # Hydra calls on_multirun_end in reverse order: the bar stops, the end screen is printed, then

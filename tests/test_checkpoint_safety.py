@@ -22,7 +22,7 @@ import torch
 from conftest import run_module
 from helpers import TINY, compose_cfg
 
-import hopper_rl.train.loop as loop
+import hopper_rl.train.engine as engine
 from hopper_rl.agents import make_qnet
 from hopper_rl.agents.networks import QTable
 from hopper_rl.agents.planner import load_planner
@@ -30,12 +30,11 @@ from hopper_rl.agents.warm_start import warm_start
 from hopper_rl.errors import HopperError
 from hopper_rl.evaluate import evaluate
 from hopper_rl.train.checkpoint import load_checkpoint
-from hopper_rl.train.engine import Job, job_status, train_group
+from hopper_rl.train.engine import Job, job_status, train, train_group
 from hopper_rl.train.inputs import prepare
-from hopper_rl.train.loop import train
 
 REFUSED = "not a loadable checkpoint: not data-only"
-FAST = ["agent=fast", *TINY, "collector.total_frames=3000", "eval.every_frames=400"]
+FAST = ["agent=tabular", *TINY, "collector.total_frames=3000", "eval.every_frames=400"]
 VECTORIZED = [*TINY, "collector.total_frames=1500", "eval.every_frames=500", "agent.learning_starts=100"]
 # every part of a resumable checkpoint that is not data as TorchRL or the loop hold it: the replay
 # memory (a TensorDict), prioritized replay's segment trees and Eq. 17's own, the last greedy
@@ -82,7 +81,7 @@ def assert_plain(node: object, where: str = "checkpoint") -> None:
 
 def comparable(summary: dict) -> dict:
     """A summary without what differs between equal runs: timings, how often it was resumed."""
-    s = {k: v for k, v in summary.items() if k not in ("wall_seconds", "frames_per_second", "resumes")}
+    s = {k: v for k, v in summary.items() if k not in ("wall_seconds", "frames_per_second", "vectorized", "resumes")}
     if s["first_success"]:
         s["first_success"] = {k: v for k, v in s["first_success"].items() if k != "seconds"}
     return s
@@ -90,7 +89,7 @@ def comparable(summary: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def source(tmp_path_factory) -> Path:
-    """A finished single-seed run (agent=fast, ~1 s): the real checkpoint the crafted ones copy."""
+    """A finished single-seed run (agent=tabular, ~1 s): the real checkpoint the crafted ones copy."""
     d = tmp_path_factory.mktemp("source") / "run"
     train(compose_cfg(*FAST), d)
     return d
@@ -212,14 +211,14 @@ def test_vectorized_launcher_resume_refuses_it(source, tmp_path):
 def test_a_resumable_checkpoint_is_data_and_resumes_exactly(tmp_path, monkeypatch):
     reference = train(compose_cfg(*RESUMABLE), tmp_path / "reference")
     saved: list[bytes] = []
-    real_save = loop.atomic_save
+    real_save = engine.atomic_save
 
     def save(obj: dict, path: Path) -> None:
         real_save(obj, path)
         if obj["status"] == "periodic" and not saved:
             saved.append(path.read_bytes())
 
-    monkeypatch.setattr(loop, "atomic_save", save)
+    monkeypatch.setattr(engine, "atomic_save", save)
     run = tmp_path / "run"
     train(compose_cfg(*RESUMABLE), run)
     monkeypatch.undo()
@@ -228,8 +227,12 @@ def test_a_resumable_checkpoint_is_data_and_resumes_exactly(tmp_path, monkeypatc
     ckpt = torch.load(run / "checkpoint.pt", weights_only=True)
     assert_plain(ckpt)
     resume = ckpt["resume"]
-    assert resume["greedy"]["path"] and "residual" in resume["fixed_point"]  # the conversions were exercised
-    assert set(resume["replay"]["sampler_trees"]) == {"_sum_tree", "_min_tree", "segment_sums", "segment_mins"}
+    # the parts that are not plain data in memory were converted: the replay memory and its batched
+    # sampler's priorities, the tried moves of the fixed-point rule, the evaluations, the random stream
+    replay = resume["learner"]["replay"]
+    assert replay["size"] > 0 and replay["data"].shape[0] == replay["size"]
+    assert {"priority", "block_sum", "block_min", "max_priority"} <= set(replay["sampler"])
+    assert resume["tried"].any() and resume["log"]["evals"] and isinstance(resume["rng"], torch.Tensor)
     assert torch.serialization.get_unsafe_globals_in_checkpoint(run / "checkpoint.pt") == []
     resumed = train(compose_cfg(*RESUMABLE, "resume=true"), run)
     assert resumed["resumes"] == 1 and comparable(resumed) == comparable(reference)

@@ -1,5 +1,6 @@
 # The paper's DQN (§3.2, Table 2). double / dueling variants compose this file.
 defaults:
+  - /hopper_schema/agent/dqn@_here_   # the typed schema of these keys (hopper_rl/schema.py)
   - torchrl: dqn           # agent.torchrl: the TorchRL nodes the learner is built from (conf/agent/torchrl/dqn.yaml)
   - _self_
 
@@ -11,13 +12,15 @@ gamma: 0.9
 hidden: [15, 15]          # fully connected layers of 15 ReLU units
 layers_per_levels: null   # k: max(1, ceil(height levels / k)) layers of hidden[0] units instead (§3); null: hidden
 activation: relu
+weight_init: torch        # torch: PyTorch's nn.Linear default | tutorial: the DQN tutorial's N(0, 0.3) weights, 0.1 biases
 bias: true                # bias in the output layer
 table: false              # a Q table instead of a network (needs env.observation=index)
 table_init: 0.0           # its initial Q-values
+terminal_mask: true       # TD target r + γ (1 - terminated) Q_target(s', a*); false: no (1 - done), as Eqs. 10-13 print it and the tutorial codes it
 loss: l2
 loss_reduction: mean      # mean | sum over the minibatch
 dedup_weights: false      # weight transitions by 1 / copies of their (cell, action) in the minibatch
-optimizer: rmsprop
+optimizer: rmsprop          # rmsprop | adam | sgd (torch.optim) | rmsprop_tf1 (TF1's RMSProp, the DQN tutorial's: hopper_rl/agents/tf1_rmsprop.py)
 lr: 0.0025
 batch_size: 32
 eps_init: 1.0             # exploration probability, annealed linearly ...

@@ -1,8 +1,8 @@
-"""A sound stopping rule for tabular agents (``eval.stop_rule=fixed_point``, used by agent=fast).
+"""A sound stopping rule for tabular agents (``eval.stop_rule=fixed_point``, used by agent=tabular).
 
 The older rule ("the greedy path and the start's value did not change for k evaluations") can fire
 while a better route's values are still travelling back from the goal: on a 40 x 25 terraced map it
-stopped two seeds of agent=fast on a path of energy 1.25 while the optimum was 1.10. A path that
+stopped two seeds of agent=tabular on a path of energy 1.25 while the optimum was 1.10. A path that
 stays put says nothing about values that have not arrived yet.
 
 This rule stops only on evidence that no better route exists among everything the agent could
@@ -12,13 +12,13 @@ still learn, read off the agent's own experience (never the oracle):
    next cell, the learning reward and whether the move ended the episode. Starting from the
    mission's start cell, the cells reachable through tried, non-terminal moves must have *every*
    action tried: then the agent knows the whole part of the MDP that a path from the start can
-   enter. (Rovers that start anywhere, agent=fast's exploring starts, are only a way to get there:
+   enter. (Rovers that start anywhere, agent=tabular's exploring starts, are only a way to get there:
    a cell that the start cannot reach, say one walled in by cliffs, never holds the stop up.)
 2. **Fixed point.** The Q table is a fixed point of the Bellman optimality backup over those
    transitions: ``|Q(s,a) − (r + γ (1 − terminated) max_a' Q(s',a'))| ≤ tol`` for every tried
    (s, a) in that part.
 
-With γ = 1 and a strictly negative learning reward on every move (agent=fast's step cost), every
+With γ = 1 and a strictly negative learning reward on every move (agent=tabular's step cost), every
 cycle loses reward, so the backup has exactly one fixed point: the optimal Q of the known MDP,
 which by (1) is the true MDP's optimal Q on every cell the start can reach. Its greedy path from
 the start is then optimal for the learning reward. Both checks cost a few table gathers per evaluation.
@@ -26,7 +26,7 @@ the start is then optimal for the learning reward. Both checks cost a few table 
 Waiting for *every* action of every reachable cell to be tried is slow (a rarely visited corner
 holds the stop up for hundreds of thousands of frames), and most untried moves cannot matter. With
 γ = 1 and every move's learning reward at most ``r_max < 0`` (the agent's own reward function:
-agent=fast's step cost), an untried move (s, a) is harmless when even its best case cannot beat the
+agent=tabular's step cost), an untried move (s, a) is harmless when even its best case cannot beat the
 start's value: every path from the start through it first follows tried moves to s (return at most
 ``g(s)``, the best return over tried moves, computed here) and then needs at least
 ``1 + |s' − goal|₁`` more moves (Manhattan distance from the cell it leads to on the grid), so it
@@ -43,10 +43,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 
-from hopper_rl.env.rules import ACTION_DELTAS
+from hopper_rl.agents.learning import learning_rewards
+from hopper_rl.env.rules import ACTION_DELTAS, Rewards
 from hopper_rl.errors import HopperError
 
 
@@ -72,6 +74,17 @@ class TransitionModel:
         self.reward = torch.zeros(cells, actions, dtype=torch.float64)
         self.terminated = torch.zeros(cells, actions, dtype=torch.bool)
         self.contradictions = 0  # observations that disagreed with an earlier one (stochastic moves)
+
+    @classmethod
+    def of_moves(cls, next_state: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> TransitionModel:
+        """A model over deterministic moves whose outcomes (``[cells, actions]`` tables) are known
+        up front, nothing tried yet: the engine then only marks :attr:`tried` (a move's outcome is
+        its table entry, so recording it again could never disagree)."""
+        model = cls(*next_state.shape)
+        model.next_state.copy_(next_state)
+        model.reward.copy_(reward)
+        model.terminated.copy_(terminated)
+        return model
 
     def observe(self, state: torch.Tensor, action: torch.Tensor, next_state: torch.Tensor,
                 reward: torch.Tensor, terminated: torch.Tensor) -> None:
@@ -174,6 +187,20 @@ class TransitionModel:
         for key in ("tried", "next_state", "reward", "terminated"):
             getattr(self, key).copy_(state[key])
         self.contradictions = int(state["contradictions"])
+
+
+def untried_bound(rewards: Rewards, agent: Any, terrain: Any, gamma: float) -> torch.Tensor | None:
+    """Upper bounds on Q* of moves not yet tried (:func:`optimistic_q`), from the reward the agent
+    learns from (``agent.learning_reward``, else the environment's ``rewards``); None where no such
+    bound holds (γ < 1, or a move that costs nothing): then the fixed-point rule waits until every
+    reachable move has been tried."""
+    rewards = learning_rewards(rewards, agent) or rewards
+    step = max(rewards.walk, rewards.roll, rewards.hop)
+    if gamma != 1.0 or not step < 0:
+        return None
+    if terrain.cost_scale is not None:  # gravity-scaled costs: the cheapest move is on the weakest gravity
+        step *= float(np.min(terrain.cost_scale))
+    return optimistic_q(terrain.height, terrain.width, terrain.goal, step, rewards.goal)
 
 
 def optimistic_q(height: int, width: int, goal: tuple[int, int], step_reward: float,
