@@ -37,7 +37,8 @@ def peers() -> SimpleNamespace:
 
     return SimpleNamespace(check_env=check_env, HopperGymEnv=HopperGymEnv, greedy_rollout=sb3_dqn.greedy_rollout,
                            is_optimal=sb3_dqn.is_optimal, load_terrain=sb3_dqn.load_terrain,
-                           make_dqn=sb3_dqn.make_dqn, run_sb3_dqn=sb3_dqn.run_sb3_dqn)
+                           make_dqn=sb3_dqn.make_dqn, run_sb3_dqn=sb3_dqn.run_sb3_dqn,
+                           make_env=sb3_dqn.make_env, main=sb3_dqn.main)
 
 
 # A 4 x 4 map with 2-level walls (hazards) across the direct routes: the optimum goes through
@@ -132,8 +133,9 @@ def test_greedy_rollout_outcomes_and_optimality(peers):
 
 def _without_timing(r: dict) -> dict:
     """A result minus its wall-clock numbers, which no seed can make reproducible."""
-    out = {k: v for k, v in r.items() if k not in ("seconds", "fps", "first_goal_eval", "first_train_goal")}
-    for key in ("first_goal_eval", "first_train_goal"):
+    timed = ("first_goal_eval", "first_optimal_eval", "first_train_goal")
+    out = {k: v for k, v in r.items() if k not in ("seconds", "fps", *timed)}
+    for key in timed:
         out[key] = None if r[key] is None else r[key]["frames"]
     return out
 
@@ -174,3 +176,59 @@ def test_sb3_reaches_the_optimum_on_the_tiny_map(peers):
     # ~1000 frames (2 s) with torch 2.14.1 / SB3 2.9.2; the frame budget leaves a wide margin.
     r = peers.run_sb3_dqn(tiny(), seed=0, wall_cap_s=math.inf, max_frames=30_000, eval_every=250)
     assert r["reached_optimal"], r
+
+
+@pytest.mark.parametrize("name", ["discrete", "B"])
+def test_greedy_scoring_is_the_same_in_both_envs(peers, name):
+    # The runner scores a greedy policy by stepping the env it trained on; for the same action
+    # table the independent env and ours must give the same outcome, steps, energy and path.
+    t = peers.load_terrain(name)
+    ours, theirs = peers.make_env("tables", t), peers.make_env("independent", t)
+    rng = np.random.default_rng(0)
+    outcomes = set()
+    for _ in range(200):
+        actions = rng.integers(0, 4, size=t.levels.size)
+        g = peers.greedy_rollout(actions, theirs)
+        assert g == peers.greedy_rollout(actions, ours)
+        outcomes.add(g.outcome)
+    assert "loop" in outcomes and "goal" not in outcomes  # random tables: no goal 50 cells away
+    plan = solve(t).min_energy
+    deltas = {(0, -1): 0, (0, 1): 1, (-1, 0): 2, (1, 0): 3}
+    actions = np.zeros(t.levels.size, dtype=np.int64)
+    for (x0, y0), (x1, y1) in zip(plan.path, plan.path[1:], strict=False):
+        actions[t.index((x0, y0))] = deltas[(x1 - x0, y1 - y0)]
+    for env in (ours, theirs):
+        g = peers.greedy_rollout(actions, env)
+        assert (g.outcome, g.steps, g.energy, g.path) == ("goal", plan.steps, plan.energy, plan.path)
+
+
+def test_budget_run_trains_every_frame_and_reports_behaviour(peers):
+    runs = [peers.run_sb3_dqn(tiny(), seed=0, wall_cap_s=math.inf, max_frames=3000, eval_every=500,
+                              until="budget") for _ in range(2)]
+    r = runs[0]
+    assert r["env"] == "independent" and r["stop"] == "max_frames" and r["frames"] == 3000
+    assert r["evaluations"] == 6 and [row[0] for row in r["greedy_trace"]] == [500, 1000, 1500, 2000, 2500, 3000]
+    assert r["goal_evaluations"] == sum(row[1] == "goal" for row in r["greedy_trace"])
+    assert r["behaviour_episodes"] == min(100, r["episodes"]) and r["episodes"] > 0
+    assert 0.0 <= r["behaviour_success"] <= 1.0
+    # Early epsilon ~ 1 on a map walled by hazards: some episodes end at the goal, some do not.
+    assert 0 < r["train_goals"] < r["episodes"]
+    assert r["final_optimal"] == (r["final_outcome"] == "goal" and r["energy_gap"] == 0.0
+                                  and r["final_steps"] <= 1.05 * r["oracle_steps"])
+    # The tiny map is learnt in ~1000 frames (test_sb3_reaches_the_optimum_on_the_tiny_map).
+    assert r["reached_optimal"] and r["first_optimal_eval"]["frames"] <= 3000
+    assert _without_timing(runs[0]) == _without_timing(runs[1])
+
+
+def test_independent_env_refuses_other_readings_and_the_cli_fails_in_one_line(peers, capsys):
+    with pytest.raises(HopperError, match="use env='tables'"):
+        peers.make_env("independent", tiny(), rewards=Rewards(roll=-0.02))
+    with pytest.raises(HopperError, match="use env='tables'"):
+        peers.make_env("independent", tiny(), observation="onehot")
+    with pytest.raises(HopperError, match="env must be one of"):
+        peers.make_env("gym", tiny())
+    with pytest.raises(HopperError, match="until must be one of"):
+        peers.run_sb3_dqn(tiny(), seed=0, wall_cap_s=math.inf, max_frames=10, until="forever")
+    assert peers.main(["--cap", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err == "error: --cap must be > 0, got 0.0\n"

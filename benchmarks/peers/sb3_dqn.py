@@ -1,4 +1,4 @@
-"""Peer baseline: Stable-Baselines3 DQN with the paper's Table 2 settings on :class:`HopperGymEnv`.
+"""Peer baseline: Stable-Baselines3 DQN with the paper's Table 2 settings on a Gymnasium rover env.
 
 The question it answers is the one a user would ask before picking our TorchRL agents: how long
 does an off-the-shelf DQN, configured as the paper says, take until its greedy path is the
@@ -6,9 +6,22 @@ minimum-energy path? "Optimal" is scored by the exact oracle (Dijkstra, ``hopper
 which never feeds the learner.
 
     python benchmarks/peers/sb3_dqn.py --terrain discrete|A|B [--perturb 4] --seeds 0 1 --cap 120
+    python benchmarks/peers/sb3_dqn.py --terrain B --until budget --max-frames 200000 --seeds 0 1 2 3 4
     python benchmarks/peers/sb3_dqn.py --terrain discrete --speed 20000    # raw frames/s
 
-One JSON line per seed on stdout (and appended to ``--out`` if given).
+One JSON line per seed on stdout (and appended to ``--out`` if given, as each seed finishes).
+
+The environment (``--env``): ``independent`` (the default) is
+:class:`~benchmarks.peers.independent_env.IndependentHopperEnv`, the paper's rules written apart
+from ``hopper_rl.env``, so a bug in our tables cannot be shared by the peer; it has only the
+paper's rewards, blocked off-map moves and the ``vertices`` observation. ``tables`` is
+:class:`~benchmarks.peers.gym_env.HopperGymEnv`, built from our own tables, for the readings the
+independent env does not have (other rewards, ``off_map=hazard``, other observations).
+``tests/test_peer_env.py`` shows the two are the same MDP on the paper's maps.
+
+``--until optimal`` (the default) stops at the first min-energy-optimal greedy path;
+``--until budget`` trains all ``--max-frames`` frames and reports the greedy path at the end, as
+our own agents' tables do (``experiments/*/README.md``).
 
 Settings (Table 2, §4.2.1): minibatch 32, replay 20000, gamma 0.9, RMSprop lr 0.0025, epsilon
 1 -> 0.1 over the first 3600 frames, target copied every 300 steps, 2 hidden layers of 15 ReLU,
@@ -21,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import sys
@@ -44,7 +58,8 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.utils import set_random_seed  # noqa: E402
 
 from benchmarks.peers.gym_env import HopperGymEnv  # noqa: E402
-from hopper_rl.env.rules import MoveKind, Rewards  # noqa: E402
+from benchmarks.peers.independent_env import IndependentHopperEnv  # noqa: E402
+from hopper_rl.env.rules import Rewards  # noqa: E402
 from hopper_rl.errors import HopperError  # noqa: E402
 from hopper_rl.oracle import solve  # noqa: E402
 from hopper_rl.terrain import Terrain, make_terrain  # noqa: E402
@@ -64,6 +79,11 @@ PAPER_DQN: dict[str, Any] = {
     "gradient_steps": 1,
 }
 NET_ARCH = [15, 15]
+ENV_KINDS = ("independent", "tables")
+UNTIL = ("optimal", "budget")
+BEHAVIOUR_EPISODES = 100  # "behaviour" = the last 100 training episodes, as experiments/*/README.md
+
+PeerEnv = HopperGymEnv | IndependentHopperEnv
 
 
 @dataclass(frozen=True)
@@ -76,28 +96,30 @@ class Greedy:
     path: list[tuple[int, int]]
 
 
-def greedy_rollout(actions: np.ndarray, env: HopperGymEnv) -> Greedy:
-    """Follow ``actions[state]`` (the greedy action of every cell) from the start.
+def greedy_rollout(actions: np.ndarray, env: PeerEnv) -> Greedy:
+    """Follow ``actions[state]`` (the greedy action of every cell) from the start, stepping
+    ``env``'s own step function (so the independent env is scored by its own rules).
 
     Stops at a terminal move, the step cap, or a repeated cell: under a deterministic greedy
     policy a repeated cell is a loop that never ends (a blocked off-map move repeats at once).
+    ``env`` is reset: pass an evaluation copy, never the env being trained on.
     """
-    table, rewards, terrain = env.table, env.rewards, env.terrain
-    s = env.start_state
+    start = tuple(env.terrain.start)
+    _, info = env.reset(options={"cell": start})
+    s = int(info["state"])
     seen = {s}
-    path = [terrain.cell(s)]
+    path = [start]
     energy = 0.0
     for step in range(1, env.max_steps + 1):
-        a = int(actions[s])
-        kind = MoveKind(int(table.kind[s, a]))
-        if kind != MoveKind.HAZARD:
-            energy -= rewards.of(kind)
-        n = int(table.next_state[s, a])
-        path.append(terrain.cell(n))
-        if table.reached_goal[s, a]:
+        _, reward, terminated, truncated, info = env.step(int(actions[s]))
+        n = int(info["state"])
+        path.append(tuple(info["cell"]))
+        if info["reached_goal"]:
+            energy -= reward - env.rewards.goal  # the move's own cost; the goal bonus is no energy
             return Greedy("goal", step, round(energy, ENERGY_DECIMALS), path)
-        if table.terminal[s, a]:
+        if terminated:  # a hazard: its penalty is no energy either
             return Greedy("hazard", step, round(energy, ENERGY_DECIMALS), path)
+        energy -= reward
         if n in seen:
             return Greedy("loop", step, round(energy, ENERGY_DECIMALS), path)
         seen.add(n)
@@ -105,9 +127,10 @@ def greedy_rollout(actions: np.ndarray, env: HopperGymEnv) -> Greedy:
     return Greedy("cap", env.max_steps, round(energy, ENERGY_DECIMALS), path)
 
 
-def greedy_of(model: DQN, env: HopperGymEnv) -> Greedy:
+def greedy_of(model: DQN, env: PeerEnv) -> Greedy:
     # SB3's own deterministic predict (argmax Q) over every cell at once: one batched forward,
-    # then the rollout is table lookups. Touches no RNG, so evaluating does not change training.
+    # then the rollout steps ``env`` (an evaluation copy). Touches no training RNG, so
+    # evaluating does not change training.
     actions, _ = model.policy.predict(env.obs_table, deterministic=True)
     return greedy_rollout(np.asarray(actions), env)
 
@@ -122,24 +145,29 @@ def is_optimal(g: Greedy, oracle_energy: float, oracle_steps: int) -> bool:
 
 class _StopAtOptimum(BaseCallback):
     """Greedy evaluation every ``eval_every`` env steps; stops learning at the first optimal one
-    or at the wall cap. Also notes the first training episode that reached the goal (the paper's
-    Table 3 indicator 1)."""
+    (``until="optimal"``) or at the wall cap. Also notes the first training episode that reached
+    the goal (the paper's Table 3 indicator 1) and every training episode's outcome and length."""
 
     def __init__(
-        self, env: HopperGymEnv, oracle_energy: float, oracle_steps: int, eval_every: int,
-        wall_cap_s: float,
+        self, eval_env: PeerEnv, oracle_energy: float, oracle_steps: int, eval_every: int,
+        wall_cap_s: float, until: str = "optimal",
     ) -> None:
         super().__init__(verbose=0)
-        self.env_ = env
+        self.env_ = eval_env
         self.oracle_energy, self.oracle_steps = oracle_energy, oracle_steps
-        self.eval_every, self.wall_cap_s = eval_every, wall_cap_s
+        self.eval_every, self.wall_cap_s, self.until = eval_every, wall_cap_s, until
         self.t0 = time.perf_counter()  # reset when learning starts
-        self.optimal_at: tuple[float, int] | None = None  # (seconds, frames)
+        self.optimal_at: tuple[float, int] | None = None  # (seconds, frames) of the first optimal eval
         self.first_goal_eval: tuple[float, int] | None = None
         self.first_train_goal: tuple[float, int] | None = None
         self.last: Greedy | None = None
         self.last_eval_frames = -1
         self.evaluations = 0
+        self.goal_evals = 0
+        self.optimal_evals = 0
+        self.trace: list[list[Any]] = []  # [frames, outcome, steps, energy] per evaluation
+        self.episodes: list[tuple[bool, int]] = []  # (reached the goal, moves) per training episode
+        self._episode_steps = 0
         self.wall_capped = False
 
     def _on_training_start(self) -> None:
@@ -151,23 +179,51 @@ class _StopAtOptimum(BaseCallback):
         g = greedy_of(self.model, self.env_)
         self.last, self.last_eval_frames = g, self.num_timesteps
         self.evaluations += 1
+        self.goal_evals += g.outcome == "goal"
+        self.optimal_evals += is_optimal(g, self.oracle_energy, self.oracle_steps)
+        self.trace.append([self.num_timesteps, g.outcome, g.steps, g.energy])
         return g
 
     def _on_step(self) -> bool:
-        if self.first_train_goal is None and self.locals["infos"][0].get("reached_goal"):
+        info = self.locals["infos"][0]
+        self._episode_steps += 1
+        if self.first_train_goal is None and info.get("reached_goal"):
             self.first_train_goal = (time.perf_counter() - self.t0, self.num_timesteps)
+        if self.locals["dones"][0]:  # goal, hazard or the step cap
+            self.episodes.append((bool(info.get("reached_goal")), self._episode_steps))
+            self._episode_steps = 0
         if self.num_timesteps % self.eval_every == 0:
             g = self.evaluate()
             now = time.perf_counter() - self.t0  # after the evaluation: its cost is part of the run
             if g.outcome == "goal" and self.first_goal_eval is None:
                 self.first_goal_eval = (now, self.num_timesteps)
-            if is_optimal(g, self.oracle_energy, self.oracle_steps):
+            if self.optimal_at is None and is_optimal(g, self.oracle_energy, self.oracle_steps):
                 self.optimal_at = (now, self.num_timesteps)
-                return False
+                if self.until == "optimal":
+                    return False
         if time.perf_counter() - self.t0 >= self.wall_cap_s:
             self.wall_capped = True
             return False
         return True
+
+
+def make_env(
+    kind: str, terrain: Terrain, rewards: Rewards = Rewards(), off_map: str = "blocked",
+    max_steps: int = 1000, observation: str = "vertices",
+) -> PeerEnv:
+    """The peer's environment: ``independent`` (the paper's rules written apart from hopper_rl.env;
+    only the paper's rewards, blocked off-map moves and ``vertices``) or ``tables`` (ours)."""
+    if kind == "tables":
+        return HopperGymEnv(terrain, rewards, off_map, max_steps, observation)
+    if kind != "independent":
+        raise HopperError(f"env must be one of {ENV_KINDS}, got {kind!r}")
+    if rewards != Rewards() or off_map != "blocked" or observation != "vertices":
+        raise HopperError("the independent env has only the paper's rewards, off_map=blocked and "
+                          "observation=vertices: use env='tables' for other readings")
+    env = IndependentHopperEnv(terrain, max_steps)
+    # Its rewards are its own constants; the oracle scores with ours, so they must be the same.
+    assert {k: getattr(env.rewards, k) for k in rewards.as_dict()} == rewards.as_dict()
+    return env
 
 
 def make_dqn(
@@ -207,18 +263,24 @@ def run_sb3_dqn(
     max_steps: int = 1000,
     observation: str = "vertices",
     threads: int | None = 1,
+    env: str = "independent",
+    until: str = "optimal",
     **dqn_overrides: Any,
 ) -> dict[str, Any]:
-    """Train SB3 DQN until its greedy path is min-energy optimal, ``wall_cap_s`` or ``max_frames``.
+    """Train SB3 DQN until its greedy path is min-energy optimal (``until="optimal"``), or for all
+    ``max_frames`` (``until="budget"``), or to ``wall_cap_s``.
 
     ``seconds`` runs from the start of ``learn`` (oracle solve and model construction excluded)
-    to the optimal evaluation, or to the stop; evaluation time is included. ``frames`` are env steps.
-    ``final_*`` describe the greedy path at that point (``final_energy`` is ``None`` unless it
-    reaches the goal). ``threads`` sets ``torch.set_num_threads`` (1 is far faster for these nets
-    on few cores; ``None`` leaves it).
+    to the optimal evaluation (``until="optimal"``) or to the stop; evaluation time is included.
+    ``frames`` are env steps. ``final_*`` describe the greedy path at the stop (``final_energy``
+    is ``None`` unless it reaches the goal); the greedy path is also checked at the very end.
+    ``behaviour_*`` are the last 100 training episodes (epsilon-greedy). ``threads`` sets
+    ``torch.set_num_threads`` (1 is far faster for these nets on few cores; ``None`` leaves it).
     """
     if wall_cap_s <= 0 or max_frames < 1 or eval_every < 1:
         raise HopperError("wall_cap_s must be > 0, max_frames and eval_every >= 1")
+    if until not in UNTIL:
+        raise HopperError(f"until must be one of {UNTIL}, got {until!r}")
     if threads is not None:
         torch.set_num_threads(threads)
     plan = solve(terrain, rewards, gamma, off_map)
@@ -227,15 +289,18 @@ def run_sb3_dqn(
     oracle_energy, oracle_steps = plan.min_energy.energy, plan.min_energy.steps
 
     set_random_seed(seed)
-    env = HopperGymEnv(terrain, rewards, off_map, max_steps, observation)
-    model = make_dqn(env, seed, max_frames, gamma, **dqn_overrides)
-    cb = _StopAtOptimum(env, oracle_energy, oracle_steps, eval_every, wall_cap_s)
+    train_env = make_env(env, terrain, rewards, off_map, max_steps, observation)
+    eval_env = make_env(env, terrain, rewards, off_map, max_steps, observation)
+    model = make_dqn(train_env, seed, max_frames, gamma, **dqn_overrides)
+    cb = _StopAtOptimum(eval_env, oracle_energy, oracle_steps, eval_every, wall_cap_s, until)
     model.learn(total_timesteps=max_frames, callback=cb, progress_bar=False)
     elapsed = time.perf_counter() - cb.t0
     frames = int(model.num_timesteps)
-    if cb.optimal_at is None and cb.last_eval_frames != frames:
+    stopped_at_optimum = until == "optimal" and cb.optimal_at is not None
+    if not stopped_at_optimum and cb.last_eval_frames != frames:
         cb.evaluate()  # describe the net we stop with, not the one of the last periodic check
-    if cb.optimal_at is not None:
+    if stopped_at_optimum:
+        assert cb.optimal_at is not None
         seconds, frames = cb.optimal_at
         stop = "optimal"
     else:
@@ -243,31 +308,48 @@ def run_sb3_dqn(
         stop = "wall_cap" if cb.wall_capped else "max_frames"
     g = cb.last
     assert g is not None
+    last = cb.episodes[-BEHAVIOUR_EPISODES:]
     return {
+        "env": env,
+        "until": until,
         "reached_optimal": cb.optimal_at is not None,
         "seconds": round(seconds, 3),
         "frames": frames,
         "final_energy": g.energy if g.outcome == "goal" else None,
         "final_steps": g.steps,
         "final_outcome": g.outcome,
+        "final_optimal": is_optimal(g, oracle_energy, oracle_steps),
+        "energy_gap": round(g.energy - oracle_energy, ENERGY_DECIMALS) if g.outcome == "goal" else None,
         "oracle_energy": oracle_energy,
         "oracle_steps": oracle_steps,
         "stop": stop,
         "seed": seed,
         "fps": round(int(model.num_timesteps) / elapsed, 1),
         "evaluations": cb.evaluations,
+        "goal_evaluations": cb.goal_evals,
+        "optimal_evaluations": cb.optimal_evals,
         "first_goal_eval": None if cb.first_goal_eval is None
         else {"seconds": round(cb.first_goal_eval[0], 3), "frames": cb.first_goal_eval[1]},
+        "first_optimal_eval": None if cb.optimal_at is None
+        else {"seconds": round(cb.optimal_at[0], 3), "frames": cb.optimal_at[1]},
         "first_train_goal": None if cb.first_train_goal is None
         else {"seconds": round(cb.first_train_goal[0], 3), "frames": cb.first_train_goal[1]},
+        "episodes": len(cb.episodes),
+        "train_goals": sum(ok for ok, _ in cb.episodes),
+        "behaviour_episodes": len(last),
+        "behaviour_success": round(sum(ok for ok, _ in last) / len(last), 4) if last else None,
+        "behaviour_median_steps": float(np.median([n for _, n in last])) if last else None,
+        "greedy_trace": cb.trace,
     }
 
 
-def measure_fps(terrain: Terrain, frames: int, seed: int = 0, threads: int = 1) -> dict[str, float]:
+def measure_fps(
+    terrain: Terrain, frames: int, seed: int = 0, threads: int = 1, env_kind: str = "independent"
+) -> dict[str, float]:
     """Raw frames/s: the Gym env alone (random actions), SB3 collecting only (no gradient steps:
     ``learning_starts`` beyond the run), and SB3 learning with the paper's settings."""
     torch.set_num_threads(threads)
-    env = HopperGymEnv(terrain)
+    env = make_env(env_kind, terrain)
     rng = np.random.default_rng(seed)
     actions = rng.integers(0, 4, size=frames)
     env.reset(seed=seed)
@@ -278,7 +360,7 @@ def measure_fps(terrain: Terrain, frames: int, seed: int = 0, threads: int = 1) 
             env.reset()
     out = {"env_only": frames / (time.perf_counter() - t0)}
     for name, over in (("sb3_collect_only", {"learning_starts": frames + 1}), ("sb3_learn", {})):
-        model = make_dqn(HopperGymEnv(terrain), seed, frames, **over)
+        model = make_dqn(make_env(env_kind, terrain), seed, frames, **over)
         t0 = time.perf_counter()
         model.learn(total_timesteps=frames, progress_bar=False)
         out[name] = frames / (time.perf_counter() - t0)
@@ -304,26 +386,44 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--perturb", type=float, default=0.0, help="percent of cells perturbed (§4.2.2)")
     p.add_argument("--perturb-seed", type=int, default=0)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
-    p.add_argument("--cap", type=float, default=120.0, help="wall-clock cap per seed, seconds")
+    p.add_argument("--cap", type=float, default=None,
+                   help="wall-clock cap per seed, seconds (default: 120 with --until optimal, none with budget)")
     p.add_argument("--max-frames", type=int, default=2_000_000)
     p.add_argument("--eval-every", type=int, default=1000)
     p.add_argument("--max-steps", type=int, default=1000, help="episode step cap")
+    p.add_argument("--env", default="independent", choices=ENV_KINDS,
+                   help="independent: the paper's rules written apart from hopper_rl.env; tables: ours")
+    p.add_argument("--until", default="optimal", choices=UNTIL,
+                   help="optimal: stop at the first optimal greedy path; budget: train all --max-frames")
     p.add_argument("--speed", type=int, default=0, metavar="FRAMES",
                    help="measure raw frames/s over FRAMES frames instead of training to the optimum")
     p.add_argument("--out", type=Path, default=None, help="also append the JSON lines to this file")
     args = p.parse_args(argv)
+    try:
+        return _run(args)
+    except HopperError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    cap = args.cap if args.cap is not None else (120.0 if args.until == "optimal" else math.inf)
+    if not cap > 0:
+        raise HopperError(f"--cap must be > 0, got {args.cap}")
     terrain = load_terrain(args.terrain, args.perturb, args.perturb_seed)
-    head = {"peer": "sb3_dqn", "terrain": args.terrain, "perturb": args.perturb,
+    head = {"peer": "sb3_dqn", "env": args.env, "terrain": args.terrain, "perturb": args.perturb,
             "machine": f"{platform.machine()}, {os.cpu_count()} cores",
             "torch_threads": 1, "sb3": sb3_version, "torch": torch.__version__}
     for seed in args.seeds:
         if args.speed:
             row = {**head, "kind": "speed", "frames": args.speed, "seed": seed,
-                   **measure_fps(terrain, args.speed, seed)}
+                   **measure_fps(terrain, args.speed, seed, env_kind=args.env)}
         else:
-            row = {**head, "kind": "to_optimum", "cap_s": args.cap, "eval_every": args.eval_every,
-                   **run_sb3_dqn(terrain, seed, args.cap, args.max_frames, args.eval_every,
-                                 max_steps=args.max_steps)}
+            row = {**head, "kind": "to_optimum" if args.until == "optimal" else "budget",
+                   "cap_s": None if math.isinf(cap) else cap, "eval_every": args.eval_every,
+                   "max_frames": args.max_frames,
+                   **run_sb3_dqn(terrain, seed, cap, args.max_frames, args.eval_every,
+                                 max_steps=args.max_steps, env=args.env, until=args.until)}
         line = json.dumps(row)
         print(line, flush=True)
         if args.out is not None:
