@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Issue 22 §3: SB3 DQN (paper settings, its own uniform replay and Huber loss) on the independent
+# env at the full budget. One process at a time, seeds in sequence: each finished seed appends one
+# JSON row, so a stopped run keeps what it finished. Stages: 200k (5 seeds x 200 000 frames on
+# discrete, then on B), 1m (2 seeds x 1 000 000 frames on B), all (both, in that order).
+#   PY=.venv/bin/python nice -n 15 bash experiments/peer/run.sh all
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+PY=${PY:-python}
+RES=benchmarks/results
+stage=${1:?usage: run.sh 200k|1m|all}
+case $stage in 200k|1m|all) ;; *) echo "error: stage must be 200k, 1m or all, got '$stage'" >&2; exit 2 ;; esac
+peer() { "$PY" benchmarks/peers/sb3_dqn.py --env independent --until budget --eval-every 1000 "$@"; }
+if [[ $stage == 200k || $stage == all ]]; then
+  for map in discrete B; do
+    peer --terrain "$map" --max-frames 200000 --seeds 0 1 2 3 4 --out "$RES/sb3_peer_full.jsonl"
+  done
+fi
+if [[ $stage == 1m || $stage == all ]]; then
+  peer --terrain B --max-frames 1000000 --seeds 0 1 --out "$RES/sb3_peer_1m.jsonl"
+fi
