@@ -2,7 +2,7 @@
 # Issue 22 §3: SB3 DQN (paper settings, its own uniform replay and Huber loss) on the independent
 # env at the full budget. One process at a time, seeds in sequence: each finished seed appends one
 # JSON row, so a stopped run keeps what it finished. Stages: 200k (5 seeds x 200 000 frames on
-# discrete, then on B), 1m (2 seeds x 1 000 000 frames on B), all (both, in that order).
+# discrete and B), 1m (2 seeds x 1 000 000 frames on B), all (both, in that order).
 #   PY=.venv/bin/python nice -n 15 bash experiments/peer/run.sh all
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -12,8 +12,12 @@ stage=${1:?usage: run.sh 200k|1m|all}
 case $stage in 200k|1m|all) ;; *) echo "error: stage must be 200k, 1m or all, got '$stage'" >&2; exit 2 ;; esac
 peer() { "$PY" benchmarks/peers/sb3_dqn.py --env independent --until budget --eval-every 1000 "$@"; }
 if [[ $stage == 200k || $stage == all ]]; then
-  for map in discrete B; do
-    peer --terrain "$map" --max-frames 200000 --seeds 0 1 2 3 4 --out "$RES/sb3_peer_full.jsonl"
+  # Seed-major (discrete 0, B 0, discrete 1, ...): a run cut short leaves both maps with as many
+  # seeds. Every seed is its own process and seeds its own RNGs, so the order changes no result.
+  for seed in 0 1 2 3 4; do
+    for map in discrete B; do
+      peer --terrain "$map" --max-frames 200000 --seeds "$seed" --out "$RES/sb3_peer_full.jsonl"
+    done
   done
 fi
 if [[ $stage == 1m || $stage == all ]]; then
