@@ -36,7 +36,8 @@ def _readme(path: Path, condition: str, rows: list[tuple[str, str, str, str]], r
 def _row(terrain: str, seed: int, frames: int = 200_000, **over) -> dict:
     r = {"kind": "budget", "env": "independent", "terrain": terrain, "perturb": 0.0, "max_frames": frames,
          "seed": seed, "final_outcome": "loop", "final_steps": 3, "final_energy": None, "final_optimal": False,
-         "energy_gap": None, "goal_evaluations": 0, "evaluations": 200, "first_optimal_eval": None,
+         "energy_gap": None, "goal_evaluations": 0, "evaluations": 200, "first_goal_eval": None,
+         "first_optimal_eval": None,
          "behaviour_success": 0.0, "behaviour_median_steps": 1000.0, "episodes": 250,
          "first_train_goal": None, "fps": 480.0}
     r.update(over)
@@ -54,7 +55,8 @@ def root(tmp_path: Path) -> Path:
     res = tmp_path / "benchmarks/results"
     res.mkdir(parents=True)
     rows = [_row("discrete", 0, final_outcome="goal", final_steps=48, final_energy=0.25, final_optimal=True,
-                 energy_gap=0.0, goal_evaluations=120, first_optimal_eval={"frames": 61_000},
+                 energy_gap=0.0, goal_evaluations=120, first_goal_eval={"frames": 52_000},
+                 first_optimal_eval={"frames": 61_000},
                  behaviour_success=0.91, behaviour_median_steps=52.0, first_train_goal={"frames": 2_190}),
             _row("discrete", 1), _row("B", 0),
             _row("B", 1, env="tables"), _row("B", 2, kind="to_optimum")]  # other protocols: not ours
@@ -75,11 +77,11 @@ def test_summary_and_per_seed_rows(root):
             "| 0 of 1 | — |") in lines
     assert "| B | 1,000,000 | SB3 DQN, independent env | 0 of 2 (2 running) | — | — | — | — | — |" in lines
     assert ("| discrete | 200,000 | 0 | reaches, energy 0.25, 48 steps (optimal) | yes | +0.00 | 120 of 200 "
-            "| 61,000 | 0.91 | 52 | 250 | 2,190 | 480 |") in lines
-    assert ("| discrete | 200,000 | 1 | loop after 3 steps | no | — | 0 of 200 | — | 0.00 | 1000 | 250 | — "
+            "| 52,000 | 61,000 | 0.91 | 52 | 250 | 2,190 | 480 |") in lines
+    assert ("| discrete | 200,000 | 1 | loop after 3 steps | no | — | 0 of 200 | — | — | 0.00 | 1000 | 250 | — "
             "| 480 |") in lines
     running = [ln for ln in lines if "| running |" in ln]
-    assert len(running) == 3 + 4 + 2 and all(ln.count("|") == 14 for ln in running)
+    assert len(running) == 3 + 4 + 2 and all(ln.count("|") == 15 for ln in running)
 
 
 def test_a_seed_twice_or_a_damaged_line_is_an_error(root):

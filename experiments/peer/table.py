@@ -113,22 +113,24 @@ def greedy_cell(r: dict[str, Any]) -> str:
 def per_seed_table(groups: tuple[Group, ...], rows: dict[str, list[dict[str, Any]]]) -> list[str]:
     out = [
         "| map | frames | seed | final greedy path | min-energy optimal | energy gap "
-        "| greedy evaluations reaching the target | first optimal evaluation (frames) "
+        "| greedy evaluations reaching the target | first greedy path at the target (frames) "
+        "| first optimal evaluation (frames) "
         "| behaviour: success, last 100 | behaviour: median steps | episodes "
         "| first training success (frames) | frames/s |",
-        "|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for g in groups:
         done = peer_rows(g, rows[g.jsonl])
         for seed in g.seeds:
             r = done.get(seed)
             if r is None:
-                out.append(f"| {g.terrain} | {g.frames:,} | {seed} | running |" + " |" * 9)
+                out.append(f"| {g.terrain} | {g.frames:,} | {seed} | running |" + " |" * 10)
                 continue
             gap = "—" if r["energy_gap"] is None else f"{r['energy_gap']:+.2f}"
             out.append(
                 f"| {g.terrain} | {g.frames:,} | {seed} | {greedy_cell(r)} | {'yes' if r['final_optimal'] else 'no'} "
-                f"| {gap} | {r['goal_evaluations']} of {r['evaluations']} | {_frames(r['first_optimal_eval'])} "
+                f"| {gap} | {r['goal_evaluations']} of {r['evaluations']} | {_frames(r['first_goal_eval'])} "
+                f"| {_frames(r['first_optimal_eval'])} "
                 f"| {r['behaviour_success']:.2f} | {r['behaviour_median_steps']:g} | {r['episodes']:,} "
                 f"| {_frames(r['first_train_goal'])} | {r['fps']:.0f} |"
             )
