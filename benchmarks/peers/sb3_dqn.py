@@ -376,6 +376,8 @@ def load_terrain(name: str, perturb: float = 0.0, perturb_seed: int = 0) -> Terr
         raise HopperError(f"no terrain config {path}")
     cfg = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
     assert isinstance(cfg, dict)
+    # A Hydra defaults list (a typed schema for the keys) is for composition, not a generator argument.
+    cfg.pop("defaults", None)
     cfg["perturb"] = {"percent": perturb, "seed": perturb_seed}
     return make_terrain(cfg)
 
