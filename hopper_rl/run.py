@@ -17,7 +17,6 @@ exits 2 at the end.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import sys
@@ -31,6 +30,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from hopper_rl.errors import EXIT_BAD_INPUT, HopperError, exit_on_error
+from hopper_rl.jsonfile import write_json
 
 # torch and the training loop are imported only once the inputs are checked (see main): 4-5 s
 # of imports would otherwise come before every one-line error. This module stays light for
@@ -45,12 +45,6 @@ def _exit_on_sigterm(signum: int, _frame: object) -> None:
     # hook finishes the .rrd file and open CSV logs are flushed, as they are on Ctrl-C. During
     # training the loop's own handler replaces this one and stops with a checkpoint.
     sys.exit(128 + signum)
-
-
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 class SweepReport(Callback):
@@ -110,7 +104,7 @@ def main(cfg: DictConfig) -> dict | None:
                 # alone (`scancel --signal=TERM`): the other jobs run on regardless. Ending normally
                 # lets the sweep finish (without a result file the driver cannot tell that the job
                 # ended when Slurm has no accounting database); SweepReport then says to resume.
-                _write_json(run_dir / INTERRUPTED, {"signal": signal.Signals(exc.signum).name, "frames": exc.frames,
+                write_json(run_dir / INTERRUPTED, {"signal": signal.Signals(exc.signum).name, "frames": exc.frames,
                                                     "total_frames": exc.total_frames, "job": hc.job.num,
                                                     "overrides": list(hc.overrides.task)})
                 return None
@@ -120,7 +114,7 @@ def main(cfg: DictConfig) -> dict | None:
             raise  # exit_on_error: one line, exit 2
         # Exiting would end the whole sweep (Hydra's launchers stop at a SystemExit); record the
         # failure, say so, and let the other jobs run. SweepReport sets the exit status.
-        _write_json(run_dir / FAILED, {"error": str(exc), "job": hc.job.num, "overrides": list(hc.overrides.task)})
+        write_json(run_dir / FAILED, {"error": str(exc), "job": hc.job.num, "overrides": list(hc.overrides.task)})
         print(f"error: job {hc.job.num} ({run_name}): {exc}", file=sys.stderr)
         return None
     except KeyboardInterrupt:  # before training started (or a second Ctrl-C): nothing to save

@@ -215,7 +215,8 @@ def test_optimizer_choice_and_refusal():
     opt = make_optimizer(_agent("dqn"), loss)
     assert type(opt).__name__ == "RMSprop" and opt.param_groups[0]["lr"] == 0.0025
     assert type(make_optimizer(_agent("tabular"), loss)).__name__ == "SGD"
-    with pytest.raises(HopperError, match=r"^agent.optimizer must be one of \['adam', 'rmsprop', 'sgd'\], got 'lbfgs"):
+    choices = r"\['adam', 'rmsprop', 'rmsprop_tf1', 'sgd'\]"
+    with pytest.raises(HopperError, match=rf"^agent.optimizer must be one of {choices}, got 'lbfgs"):
         make_optimizer(_agent("dqn", optimizer="lbfgs"), loss)
 
 

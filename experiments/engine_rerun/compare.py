@@ -1,6 +1,6 @@
-"""Does the one engine learn what the fused engine learned? The protocol's ``+exp=discrete`` and
-``+exp=terrainB`` (the paper's agent, 10 seeds x 200 000 frames), re-run on the engine that ships,
-against the fused engine's runs recorded in ``experiments/<exp>/README.md`` (per-run tables).
+"""Does the one engine learn what the fused engine learned? The protocol's seven experiments (the
+paper's agent, 10 seeds x 200 000 frames each), re-run on the engine that ships, against the fused
+engine's runs recorded in ``experiments/<exp>/README.md`` (per-run tables).
 
 Per experiment: first successes k/n and final greedy paths reaching the goal k/n (Fisher exact),
 episodes, behaviour success over the last 100 training episodes and frames to the first success
@@ -9,6 +9,7 @@ engines draw their random numbers differently, so seeds are not paired: only the
 are compared.
 
     python experiments/engine_rerun/compare.py multirun/engine_rerun --out experiments/engine_rerun/README.md
+        [--experiments discrete terrainB ...]   # default: the seven the sweep holds
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from readings import behaviour  # noqa: E402
 
 from analysis.stats import fisher_exact_p, mann_whitney_p  # noqa: E402
 
-EXPERIMENTS = {"discrete": "discrete", "terrainB": "B"}  # +exp name -> summary.json's terrain name
+EXPERIMENTS = ["discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct"]
 OLD_AGENT = "the paper's agent"
 
 
@@ -46,12 +47,22 @@ def old_runs(exp: str) -> list[dict]:
     return out
 
 
-def new_runs(sweep: Path, terrain: str) -> list[dict]:
+def exp_of(job: Path) -> str | None:
+    """The ``+exp=NAME`` a sweep job was run with (its Hydra overrides), or None."""
+    overrides = job / ".hydra" / "overrides.yaml"
+    for line in overrides.read_text().splitlines() if overrides.is_file() else []:
+        item = line.strip().removeprefix("- ").strip("'\"")
+        if item.startswith("+exp="):
+            return item.removeprefix("+exp=")
+    return None
+
+
+def new_runs(sweep: Path, exp: str) -> list[dict]:
     out = []
     for summary_path in sorted(sweep.glob("*/summary.json")):
-        s = json.loads(summary_path.read_text())
-        if s["terrain"] != terrain:
+        if exp_of(summary_path.parent) != exp:
             continue
+        s = json.loads(summary_path.read_text())
         success, _ = behaviour(summary_path.parent)
         out.append({"seed": s["seed"], "episodes": s["episodes"],
                     "first_success": None if not s["first_success"] else s["first_success"]["frames"],
@@ -84,17 +95,20 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("sweep", type=Path)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--experiments", nargs="+", default=EXPERIMENTS)
+    ap.add_argument("--command", default="python -m hopper_rl.run -m +exp=discrete,terrainB 'seed=range(10)' "
+                    "hydra/launcher=vectorized hydra.launcher.processes=2 record.mode=off progress=false "
+                    "hydra.sweep.dir=multirun/engine_rerun", help="the sweep's command, for the README")
+    ap.add_argument("--commit", default="", help="the engine's commit the sweep ran on")
     args = ap.parse_args()
     lines = ["# The paper's agent on the one engine against the fused engine (same protocol)", "",
-             "`python -m hopper_rl.run -m +exp=discrete,terrainB 'seed=range(10)' hydra/launcher=vectorized "
-             "hydra.launcher.processes=2 record.mode=off progress=false hydra.sweep.dir=multirun/engine_rerun`, then "
-             "`python experiments/engine_rerun/compare.py multirun/engine_rerun --out "
-             "experiments/engine_rerun/README.md`.", "",
+             f"`{args.command}`" + (f" (engine at commit {args.commit})" if args.commit else "") + ", then "
+             "`python experiments/engine_rerun/compare.py SWEEP --out experiments/engine_rerun/README.md`.", "",
              "Fused engine: the protocol's runs (`experiments/<exp>/README.md`, per-run table, the paper's agent). "
              "One engine: this re-run (autograd, TorchRL's parts). Seeds are not paired (the engines draw "
              "their random numbers differently): distributions are compared, two-sided, p-values unadjusted.", ""]
-    for exp, terrain in EXPERIMENTS.items():
-        old, new = old_runs(exp), new_runs(args.sweep, terrain)
+    for exp in args.experiments:
+        old, new = old_runs(exp), new_runs(args.sweep, exp)
         if not old or not new:
             raise SystemExit(f"error: no runs for {exp} (fused {len(old)}, new {len(new)})")
         wall = max(r["wall_seconds"] for r in new)

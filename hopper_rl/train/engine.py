@@ -66,7 +66,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
 import signal
 import sys
 import time
@@ -90,6 +89,7 @@ from hopper_rl.config import CONFIG_DIR, DERIVED_KEYS
 from hopper_rl.env import make_env
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
+from hopper_rl.jsonfile import write_json
 from hopper_rl.train.checkpoint import FORMAT, RESTORE_ERRORS, atomic_save, damaged, previous_run, terrain_state
 from hopper_rl.train.evaluation import greedy_rollout, oracle_scores
 from hopper_rl.train.inputs import Inputs, prepare
@@ -195,12 +195,6 @@ def hand_set_torchrl_nodes(cfg: DictConfig) -> list[str]:
         if as_set != (None if ref is None else OmegaConf.to_container(ref, resolve=False)):
             changed.append(f"{key} set by hand (this engine reads the keys it is derived from)")
     return changed
-
-
-def write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 def job_status(job: Job) -> dict | None:

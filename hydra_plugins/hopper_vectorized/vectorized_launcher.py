@@ -19,7 +19,6 @@ the group they were trained in; the others start from frame 0. SIGINT/SIGTERM st
 at the end of a frame with a resumable checkpoint per job.
 """
 
-import json
 import logging
 import os
 import pickle
@@ -39,12 +38,6 @@ from omegaconf import DictConfig, open_dict
 log = logging.getLogger(__name__)
 
 FAILED = "failed.json"  # as hopper_rl.run writes it (kept here: this plugin must import light)
-
-
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 @dataclass
@@ -252,6 +245,8 @@ def _worker(path: str, n: int, queue: Any) -> None:
 
 def _fail(run_dir: Path, num: int, overrides: list[str], name: str, exc: Exception) -> None:
     """What ``hopper_rl.run`` does for a sweep job with bad input: failed.json and one line."""
+    from hopper_rl.jsonfile import write_json
+
     run_dir.mkdir(parents=True, exist_ok=True)
-    _write_json(run_dir / FAILED, {"error": str(exc), "job": num, "overrides": overrides})
+    write_json(run_dir / FAILED, {"error": str(exc), "job": num, "overrides": overrides})
     print(f"error: job {num} ({name}): {exc}", file=sys.stderr)
