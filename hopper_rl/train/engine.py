@@ -248,7 +248,7 @@ class Rovers:
         dims = {e.observations.shape[1] for e in self.envs}
         if len(dims) != 1:
             raise HopperError(f"a vectorised group needs one observation size, got {sorted(dims)}")
-        sizes = torch.tensor([e.terrain.levels.size for e in self.envs])
+        self.sizes = sizes = torch.tensor([e.terrain.levels.size for e in self.envs])  # cells per agent's map
         self.offset = torch.cumsum(sizes, 0) - sizes
         t = [e.table for e in self.envs]
         off = [int(o) for o in self.offset]
@@ -358,8 +358,7 @@ class Learners:
         # TD target: r + discount * Q_target(s', a*); agent.terminal_mask=false: γ on terminal moves too
         discount = discounts(self.gamma, rovers.flat_terminal, bool(a.get("terminal_mask", True)))
         cells = len(rovers.obs)
-        sizes = torch.tensor([e.terrain.levels.size for e in rovers.envs])
-        local_cell = torch.arange(cells) - torch.repeat_interleave(rovers.offset, sizes)
+        local_cell = torch.arange(cells) - torch.repeat_interleave(rovers.offset, rovers.sizes)
         self.transitions = self.fields.rows(
             rovers.obs.repeat_interleave(NUM_ACTIONS, 0), torch.arange(NUM_ACTIONS).repeat(cells),
             rovers.flat_learning_reward, rovers.obs[rovers.flat_next], discount,
@@ -635,6 +634,16 @@ class _GroupRun:
             gamma = learners.gamma
             self.upper = [untried_bound(e.rewards, j.cfg.agent, e.terrain, gamma) for e, j in zip(rovers.envs, jobs,
                                                                                                     strict=True)]
+            # each agent's known MDP, built once: its map's outcome tables, and as `tried` a view of
+            # its slice of self.tried (marked per step, restored by load_states)
+            self.models = []
+            for k, e in enumerate(rovers.envs):
+                at, cells = int(rovers.offset[k]), e.terrain.levels.size
+                rows = slice(at, at + cells)
+                model = TransitionModel.of_moves(rovers.next_state[rows] - at, rovers.learning_reward[rows],
+                                                 rovers.terminal[rows])
+                model.tried = self.tried_of(k)
+                self.models.append(model)
         if bool(rovers.random_start.any()):  # a fresh start's first episodes start anywhere too
             first = torch.stack([torch.rand(n, generator=g) for g in self.generators])
             rovers.state = rovers.draw_start(first)
@@ -869,13 +878,9 @@ class _GroupRun:
         (:mod:`hopper_rl.train.stopping`)."""
         log = self.logs[k]
         if self.stop_rule == "fixed_point":
-            rv, env = self.rovers, self.rovers.envs[k]
-            cells = env.terrain.levels.size
-            at = int(rv.offset[k])
-            model = TransitionModel.of_moves(rv.next_state[at: at + cells] - at, rv.learning_reward[at: at + cells],
-                                             rv.terminal[at: at + cells])
-            model.tried.copy_(self.tried_of(k))
-            log.fixed_point = model.check(q, self.learners.gamma, env.terrain.index(env.terrain.start), self.upper[k])
+            env = self.rovers.envs[k]
+            start = env.terrain.index(env.terrain.start)
+            log.fixed_point = self.models[k].check(q, self.learners.gamma, start, self.upper[k])
             return bool(log.greedy.reached) and log.fixed_point.holds(self.value_tol)
         return bool(self.stop_when_stable) and log.convergence.settled_for(self.value_tol) >= self.stop_when_stable
 
