@@ -61,16 +61,16 @@ def test_start_cell_beyond_the_route_is_an_error(cfg_b, d):
 
 
 def _fake_job(job_dir: Path, *, seed: int, gamma: float, start: list[int], d: int, reached: bool, optimal: bool,
-              first: int | None, success: list[int], ever: bool | None = None) -> None:
+              first: int | None, success: list[int], ever: bool | None = None, frames: int = 60000) -> None:
     """A job directory as a vectorised positive-control sweep writes it (the keys build.py reads)."""
     (job_dir / ".hydra").mkdir(parents=True)
     (job_dir / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(
         ["+exp=terrainB", f"seed={seed}", f"agent.gamma={gamma}", f"terrain.start=[{start[0]},{start[1]}]",
-         "collector.total_frames=60000", "record.mode=off", "progress=False"]))
+         f"collector.total_frames={frames}", "record.mode=off", "progress=False"]))
     route = [start] + [[start[0], start[1] - k] for k in range(1, d + 1)]
     summary = {
         "run_name": f"+exp=terrainB,agent.gamma={gamma},seed={seed}", "terrain": "B", "agent": "double_dueling",
-        "replay": "prioritized", "seed": seed, "frames": 60000, "episodes": len(success), "updates": 59800,
+        "replay": "prioritized", "seed": seed, "frames": frames, "episodes": len(success), "updates": 59800,
         "wall_seconds": 300.0, "frames_per_second": 200.0, "stopped_early": False,
         "first_success": None if first is None else {"frames": first, "episode": 3, "seconds": 1.0},
         "converged_episode": None,
@@ -144,9 +144,21 @@ def test_build_tables_a_fake_sweep(tmp_path):
     assert ("| 10 | [21, 9] | 0.99 | 8, 0.25 | 1/1 | 1/1 | 1/1 | 0/1 | 0.15 [0.15] | 1.00 [1.00, 1.00] | 900 (1/1) |"
             in text)
     assert "g0.99/1" in text  # the unfinished job is listed
+    assert "**Reduced from the issue's grid.**" in text and "full grid" not in text  # 4 seeds x 60 000 frames
     assert "nice -n 19 python -m hopper_rl.run" in text
     assert "/tmp" not in text and str(tmp_path) not in text  # no path outside the repo
     assert (out / "convergence.png").stat().st_size > 0
+
+
+def test_a_grid_of_ten_seeds_at_200k_frames_is_called_the_full_grid(tmp_path):
+    sweeps = tmp_path / "multirun" / "pc"
+    for seed in range(10):
+        _fake_job(sweeps / "g0.9" / str(seed), seed=seed, gamma=0.9, start=[21, 9], d=10, reached=True,
+                  optimal=True, first=300, success=[1] * 5, frames=200_000)
+    build.build(sweeps, tmp_path / "out", root_label="multirun/pc")
+    text = (tmp_path / "out" / "README.md").read_text()
+    assert "**The issue's full grid**: 10 seeds × 200 000 frames per (d, γ) (2.0 M frames)" in text
+    assert "Reduced from the issue's grid" not in text
 
 
 def test_tail_success_is_the_last_fifth_of_the_episodes_at_least_one(tmp_path):

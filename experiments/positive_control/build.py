@@ -296,6 +296,9 @@ def reading(cells: dict[tuple[int, float], Cell], optima: dict[tuple[int, float]
     return "\n\n".join(out)
 
 
+FULL_SEEDS, FULL_FRAMES = 10, 200_000  # the grid issue 22 §1 asks for
+
+
 def _fps(jobs: list[Job]) -> str:
     fps = [j.aggregate_fps for j in jobs if j.aggregate_fps]
     return f"{statistics.median(fps):,.0f}".replace(",", " ") if fps else "?"
@@ -309,6 +312,23 @@ def _hours(jobs: list[Job], frames: float) -> str:
 def _commands(root: Path) -> list[dict]:
     f = root / "commands.json"
     return json.loads(f.read_text()) if f.exists() else []
+
+
+def _budget_note(jobs: list[Job], seeds: list[int], frames: list[int]) -> str:
+    """Say whether the grid is the issue's (10 seeds x 200 000 frames per cell) or a reduced one."""
+    if len(seeds) >= FULL_SEEDS and frames and min(frames) >= FULL_FRAMES:
+        per_run = f"{min(frames):,}".replace(",", " ")
+        return (f"**The issue's full grid**: {len(seeds)} seeds × {per_run} frames per (d, γ) "
+                f"({sum(j.frames for j in jobs) / 1e6:.1f} M frames), at {_fps(jobs)} aggregate frames/s "
+                "in one vectorised process per γ.")
+    return f"""**Reduced from the issue's grid.** The issue asks for 10 seeds × 200 000 frames per (d, γ)
+(150 runs, 30 M frames); at the {_fps(jobs)} aggregate frames/s measured here in one vectorised
+process that is {_hours(jobs, 30e6)} of training, more than this session had. This grid has
+{len(seeds)} seeds × {", ".join(f"{f:,}".replace(",", " ") for f in frames)} frames
+({sum(j.frames for j in jobs) / 1e6:.1f} M frames). The budget matters most at d = 55: the paper's
+first successes came at 110 k–180 k frames and this repository's (200 k-frame protocol) at
+35 k–87 k, so "not reached at d = 55" here is no evidence beyond the verdict's own 200 k and 1 M
+runs; the short starts are where this control has power."""
 
 
 def readme(cells: dict[tuple[int, float], Cell], jobs: list[Job], unfinished: list[Path], commands: list[dict],
@@ -369,14 +389,7 @@ python experiments/positive_control/build.py {root_label}
 
 Total wall: {total_wall:.0f} s.{unf}
 
-**Reduced from the issue's grid.** The issue asks for 10 seeds × 200 000 frames per (d, γ)
-(150 runs, 30 M frames); at the {_fps(jobs)} aggregate frames/s measured here in one vectorised
-process that is {_hours(jobs, 30e6)} of training, more than this session had. This grid has
-{len(seeds)} seeds × {", ".join(f"{f:,}".replace(",", " ") for f in frames)} frames
-({sum(j.frames for j in jobs) / 1e6:.1f} M frames). The budget matters most at d = 55: the paper's
-first successes came at 110 k–180 k frames and this repository's (200 k-frame protocol) at
-35 k–87 k, so "not reached at d = 55" here is no evidence beyond the verdict's own 200 k and 1 M
-runs; the short starts are where this control has power.
+{_budget_note(jobs, seeds, frames)}
 
 ## Results
 
