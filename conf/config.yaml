@@ -78,5 +78,6 @@ hydra:
     # sweep_report's errors and exit status come last.
     sweep_summary:            # one end screen for the sweep's jobs (every launcher)
       _target_: hopper_rl.sweep_progress.SweepSummary
+      planner: pretrained     # beside the jobs, this planner scored on their maps (null: none)
     sweep_progress:           # one bar for all jobs' frames, with ETA (basic and joblib launchers)
       _target_: hopper_rl.sweep_progress.SweepProgress

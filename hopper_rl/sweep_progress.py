@@ -13,8 +13,10 @@ Ray and Slurm jobs run elsewhere.
 
 :class:`SweepSummary` (every launcher): at the end, one screen for the sweep's jobs -- what was
 trained, each job's first success and greedy path against the exact optimum, the paper's
-numbers where the experiment is one of Table 3's, where the recordings are and the command that
-shows the whole sweep (:func:`hopper_rl.train.report.format_sweep_summary`).
+numbers where the experiment is one of Table 3's, beside them the committed pre-trained planner
+scored zero-shot on the same maps against the same optimum (measured at the end of every sweep, a
+second or two per map: :func:`hopper_rl.train.planner_eval.sweep_maps`), where the recordings are
+and the command that shows the whole sweep (:func:`hopper_rl.train.report.format_sweep_summary`).
 """
 
 from __future__ import annotations
@@ -169,6 +171,13 @@ class SweepProgress(Callback):
 
 
 class SweepSummary(Callback):
+    """``planner``: a planner checkpoint (``pretrained``: the committed ``checkpoints/pretrained.pt``)
+    scored zero-shot on the sweep's maps for the end screen, beside the trained jobs; null: none
+    (``hydra.callbacks.sweep_summary.planner=null``)."""
+
+    def __init__(self, planner: str | None = None) -> None:
+        self.planner = planner
+
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         from hopper_rl.train.report import format_sweep_summary
 
@@ -179,4 +188,18 @@ class SweepSummary(Callback):
             if sweep_dir.is_dir() else []
         if not jobs:
             return
-        print(format_sweep_summary(jobs, sweep_dir), file=sys.stderr, flush=True)
+        print(format_sweep_summary(jobs, sweep_dir, self._planner_lines(jobs)), file=sys.stderr, flush=True)
+
+    def _planner_lines(self, jobs: list[Path]) -> list[str]:
+        if self.planner is None:
+            return []
+        from hopper_rl.errors import HopperError
+        from hopper_rl.evaluate import PRETRAINED
+        from hopper_rl.train.planner_eval import sweep_maps
+        from hopper_rl.train.report import format_planner_lines
+
+        path = PRETRAINED if str(self.planner) == "pretrained" else Path(str(self.planner))
+        try:
+            return format_planner_lines(sweep_maps(jobs, path), path)
+        except HopperError as exc:  # the jobs' results still deserve their screen
+            return [f"  planner   : not scored: {exc}"]

@@ -7,7 +7,9 @@ true rules), and the reference is :func:`~hopper_rl.oracle.min_energy_path` on t
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -63,3 +65,78 @@ def summarize(rows: Iterable[dict[str, Any]]) -> dict[str, Any]:
         "exact_and_fewest_steps": sum(r["same_steps"] for r in rows) / n if n else 0.0,
         "mean_excess": float(np.mean(excess)) if excess else None,
     }
+
+
+
+# The sweep's end screen (hopper_rl.sweep_progress.SweepSummary) scores a planner on at most this
+# many of the sweep's distinct maps: each is one inference and one oracle solve, about two seconds
+# on a 30 x 30 map here, and a sweep over many windows (terrain=body) should not wait on them all.
+SWEEP_MAPS = 4
+# the run overrides that choose the map and the rewards, handed on to the evaluate command
+MAP_KEYS = ("terrain", "exp", "env")
+
+
+def sweep_maps(job_dirs: Iterable[Path], checkpoint: Path) -> list[dict[str, Any]]:
+    """A planner checkpoint scored zero-shot on each distinct map (terrain, rewards, off-map rule,
+    step cap) of a sweep's jobs, as each job composed it (its ``.hydra/config.yaml``).
+
+    One row per map: ``{"terrain", "jobs", "command", "score"}``, ``score`` as :func:`score`
+    measures it (the planner's greedy rollout against the oracle's min-energy path on that map) and
+    ``command`` the ``hopper_rl.evaluate`` line that prints the same; or ``{"terrain", "jobs",
+    "skipped": reason}``; past :data:`SWEEP_MAPS` maps, one last row ``{"more_maps": n}``. A planner
+    file that cannot be loaded is a :class:`HopperError`."""
+    import json
+
+    from omegaconf import OmegaConf
+
+    from hopper_rl.agents.planner import load_planner
+    from hopper_rl.env import make_rewards
+    from hopper_rl.errors import HopperError
+    from hopper_rl.terrain import make_terrain
+
+    maps: dict[str, dict[str, Any]] = {}
+    for d in map(Path, job_dirs):
+        try:
+            cfg = OmegaConf.load(d / ".hydra" / "config.yaml")
+            overrides = [str(o) for o in OmegaConf.load(d / ".hydra" / "overrides.yaml")]
+            key = json.dumps(OmegaConf.to_container(OmegaConf.masked_copy(cfg, ["terrain", "env"]), resolve=True),
+                             sort_keys=True)
+        except Exception:  # noqa: BLE001 - a job without a readable config has no map to score
+            continue
+        maps.setdefault(key, {"cfg": cfg, "overrides": overrides, "jobs": []})["jobs"].append(d.name)
+    if not maps:
+        return []
+    planner, _ = load_planner(checkpoint)
+    rows: list[dict[str, Any]] = []
+    for row in list(maps.values())[:SWEEP_MAPS]:
+        cfg = row["cfg"]
+        try:
+            terrain = make_terrain(cfg.terrain)
+        except HopperError as exc:
+            rows.append({"terrain": "?", "jobs": row["jobs"], "skipped": str(exc)})
+            continue
+        if float(cfg.env.get("slip", 0.0)) != 0.0:
+            rows.append({"terrain": terrain.name, "jobs": row["jobs"],
+                         "skipped": f"env.slip={cfg.env.slip}: the planner plans for moves that never slip"})
+            continue
+        measured = score(planner, terrain, make_rewards(cfg.env.reward), str(cfg.env.off_map), int(cfg.env.max_steps))
+        rows.append({"terrain": terrain.name, "jobs": row["jobs"], "score": measured,
+                     "command": evaluate_command(checkpoint, row["overrides"])})
+    if len(maps) > SWEEP_MAPS:
+        rows.append({"more_maps": len(maps) - SWEEP_MAPS})
+    return rows
+
+
+def evaluate_command(checkpoint: Path, run_overrides: list[str]) -> str:
+    """The ``hopper_rl.evaluate`` command that scores ``checkpoint`` on the map of a run composed
+    from ``run_overrides`` (those that choose the terrain, an experiment or the env settings)."""
+    import shlex
+    import sys
+
+    from hopper_rl.evaluate import PRETRAINED
+
+    python = Path(sys.executable)
+    shown = os.path.relpath(python) if python.resolve().is_relative_to(Path.cwd()) else str(python)
+    named = "pretrained" if Path(checkpoint).resolve() == PRETRAINED.resolve() else str(checkpoint)
+    keep = [o for o in run_overrides if o.lstrip("+~").split("=")[0].split(".")[0] in MAP_KEYS]
+    return shlex.join([shown, "-m", "hopper_rl.evaluate", f"checkpoint={named}", *keep])

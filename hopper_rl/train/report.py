@@ -59,9 +59,47 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
-def format_sweep_summary(job_dirs: list[Path], sweep_dir: Path) -> str:
+def _jobs(names: list[str]) -> str:
+    """``jobs 0-7`` for consecutive job numbers (a sweep's usual case), else ``jobs 0, 2, 5``."""
+    nums = [int(n) for n in names if n.isdigit()]
+    if len(names) > 2 and len(nums) == len(names) and nums == list(range(nums[0], nums[0] + len(nums))):
+        return f"jobs {nums[0]}-{nums[-1]}"
+    return ("job " if len(names) == 1 else "jobs ") + ", ".join(names)
+
+
+def format_planner_lines(rows: list[dict], checkpoint: Path) -> list[str]:
+    """The end screen's lines for a planner scored on the sweep's maps
+    (:func:`hopper_rl.train.planner_eval.sweep_maps`): per map, its greedy path's energy and steps
+    beside the oracle's optimum and the verdict, as measured, and the command that prints the same."""
+    lines = [f"  beside it : this repo's pre-trained planner ({_shown(checkpoint)}), zero-shot on the jobs' map(s) "
+             "and rewards (the paper's maps were kept out of its training)"]
+    for r in rows:
+        if "more_maps" in r:
+            lines.append(f"              ({r['more_maps']} more map(s) not scored: python -m hopper_rl.evaluate does)")
+            continue
+        jobs = _jobs(r["jobs"])
+        if "skipped" in r:
+            lines.append(f"  planner   : {r['terrain']} ({jobs}): not scored: {r['skipped']}")
+            continue
+        m = r["score"]
+        if m["exact"]:
+            verdict = "min-energy OPTIMAL" + ("" if m["same_steps"] else " (energy; more steps than the oracle's)")
+        elif m["reached"]:
+            verdict = f"reaches the goal, NOT optimal (+{m['energy'] - m['optimal_energy']:.3g} energy)"
+        else:
+            verdict = "does NOT reach the goal"
+        path = f"energy {m['energy']} in {m['steps']} steps" if m["reached"] else f"no path ({m['steps']} steps)"
+        optimum = "no path to the goal" if m["optimal_energy"] is None else \
+            f"{m['optimal_energy']} in {m['optimal_steps']} steps"
+        lines.append(f"  planner   : {r['terrain']} ({jobs}): {path}; oracle {optimum}: {verdict}")
+        lines.append(f"              the same, as JSON: {r['command']}")
+    return lines
+
+
+def format_sweep_summary(job_dirs: list[Path], sweep_dir: Path, planner: list[str] | None = None) -> str:
     """The end screen of a sweep: what was trained, every job against the exact optimum and (for
-    Table 3's experiments) the paper, where the recordings are, and the command that shows them."""
+    Table 3's experiments) the paper, ``planner``'s lines (:func:`format_planner_lines`) when given,
+    where the recordings are, and the command that shows them."""
     import re
     import sys
 
@@ -111,6 +149,7 @@ def format_sweep_summary(job_dirs: list[Path], sweep_dir: Path) -> str:
             lines.append(f"              expected at {budget} frames: the paper's agent first reached this goal at "
                          f"frame {min(paper)}, {min(paper) / budget:.1f}x this budget "
                          f"(more: collector.total_frames=200000)")
+    lines += planner or []
     py = _shown(Path(sys.executable))
     lines.append(f"  recordings: {_shown(sweep_dir)}/<job>/recording.rrd, one per job")
     lines.append(f"  all jobs in one view: {py} -m analysis.view {_shown(sweep_dir)}   "
