@@ -3,6 +3,7 @@
 # pre-trained planner fed its sensed map. Prints JSON.
 defaults:
   - config
+  - override hopper_schema/top@_here_: closed_loop   # the top level's schema, with this command's own keys
   - override hopper_schema@checkpoint: null   # here `checkpoint` is a path, not the run's checkpoint settings
   - override hydra/hydra_logging: disabled
   - override hydra/job_logging: disabled

@@ -1,7 +1,9 @@
 # The one config tree behind every entry point (run, plan, evaluate).
 defaults:
   # the typed schemas of the settings below (hopper_rl/schema.py): a key they lack, or a value of
-  # the wrong type, fails while composing
+  # the wrong type, fails while composing. The top level's first (RunConfig: seed, threads, ...);
+  # each entry point's own file overrides it with its schema (conf/evaluate.yaml: evaluate).
+  - hopper_schema/top@_here_: run
   - hopper_schema@env: env
   - hopper_schema@collector: collector
   - hopper_schema@eval: eval

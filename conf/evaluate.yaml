@@ -3,6 +3,7 @@
 # checkpoint was trained on; with them, the composed terrain (a pre-trained policy on a new map).
 defaults:
   - config
+  - override hopper_schema/top@_here_: evaluate   # the top level's schema, with this command's own keys
   - override hopper_schema@checkpoint: null   # here `checkpoint` is a path, not the run's checkpoint settings
   - override hydra/hydra_logging: disabled
   - override hydra/job_logging: disabled

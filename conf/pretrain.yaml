@@ -4,6 +4,7 @@
 # run directory. checkpoints/pretrained.pt was made by the command in checkpoints/README.md.
 defaults:
   - config
+  - override hopper_schema/top@_here_: pretrain   # the top level's schema, with this command's own keys
   - _self_
 
 planner:

@@ -1,6 +1,7 @@
 # python -m hopper_rl.sites: the run config tree with terrain=body, printing JSON lines only.
 defaults:
   - config
+  - override hopper_schema/top@_here_: sites   # the top level's schema, with this command's own keys
   - override terrain: body
   - override hydra/hydra_logging: disabled
   - override hydra/job_logging: disabled

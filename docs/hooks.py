@@ -186,8 +186,8 @@ def _schema_types(rel: str, parsed: dict[str, Any]) -> tuple[dict[str, str], set
             if scope is not None:
                 scope.add(top["pkg"])
             names_one = True
-    if rel == "config.yaml":  # the top-level scalars (not a stored schema: see RunTop)
-        types.update(_typed_keys(schema.RunTop, ""))
+    if rel == "config.yaml":  # the top-level scalars, from its primary schema (its blocks: the entries above)
+        types.update({k: v for k, v in _typed_keys(schema.RunConfig, "").items() if k in schema.TOP_SCALARS})
     if rel.startswith("agent/torchrl/"):  # its keys are the agent schema's `torchrl` block
         types.update(_typed_keys(schema.AgentTorchRL, ""))
         scope, names_one = None, True

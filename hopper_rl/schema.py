@@ -5,9 +5,9 @@ Every group and settings block of ``conf/`` starts from its schema (the YAML's d
 it), so Hydra refuses, while composing, a key a schema does not have (``agent.lrr=0.1``) and a value
 of the wrong type (``env.num_envs=x``), with its own message; the entry points print it as one line
 with the closest valid name (:mod:`hopper_rl.cli`). A key added with ``+`` (``+agent.init=PATH``)
-is still accepted, as Hydra's ``+`` says. What the schemas do not type: the top-level scalars
-(``seed``, ``threads``, ``resume``, ``progress``: checked in :func:`validate`) and each entry
-point's own keys (``checkpoint=PATH`` of ``hopper_rl.evaluate``, ``pretrain.yaml``'s ``planner``...).
+is still accepted, as Hydra's ``+`` says. The top level is typed too: each entry point's primary
+config names its schema (:class:`RunConfig` for run and plan, :class:`EvaluateConfig` ... with the
+entry point's own keys), so ``sed=1`` or ``seed=x`` fails while composing as ``agent.lrr=0.1`` does.
 
 The YAML files hold the values: every field here is ``MISSING``, so the schema adds no key and no
 value to what the files compose to (``tests/test_exp_names.py``) and a value lives in one place. A
@@ -531,19 +531,116 @@ def check_nodes(cfg: DictConfig) -> None:
 
 
 @dataclass
-class RunTop:
-    """conf/config.yaml's top-level scalars. Not stored for composition: every entry point's top
-    level adds its own keys (hopper_rl.evaluate's checkpoint=PATH), so the top stays open; the
-    docs' reference takes these types, check_top their rules."""
+class RunConfig:
+    """The primary config of ``hopper_rl.run`` and ``hopper_rl.plan`` (conf/config.yaml's defaults
+    list names it first), so that a top-level key it lacks (``sed=1``) or a scalar of the wrong type
+    (``seed=x``, ``progress=maybe``) fails while composing, as in the groups. Its fields are in
+    the order the config composed to before it was typed (``.hydra/config.yaml`` reads the same).
+    ``terrain``, ``replay`` and ``agent`` are typed by the option chosen (five terrain schemas, two
+    replay ones: no one type here), which names its own schema, so ``Any`` here swallows nothing
+    (tests/test_config_schema.py checks that every group node composes onto a dataclass)."""
 
+    env: Env = MISSING
+    collector: Collector = MISSING
+    eval: Eval = MISSING
+    record: Record = MISSING
+    checkpoint: Any = MISSING  # the run's Checkpoint settings; a path in evaluate and closed_loop
     seed: int = MISSING
     threads: int = MISSING  # torch threads
     resume: bool = MISSING
     progress: bool = MISSING
+    terrain: Any = MISSING
+    replay: Any = MISSING
+    agent: Any = MISSING
+
+
+@dataclass
+class EvaluateConfig(RunConfig):  # conf/evaluate.yaml
+    recording: str | None = MISSING
+    slip: float | None = MISSING
+    slip_episodes: int = MISSING
+
+
+@dataclass
+class Truth:  # closed_loop.yaml's true ground
+    percent: float = MISSING
+    seed: int = MISSING
+    path: str | None = MISSING
+
+
+@dataclass
+class ClosedLoopConfig(RunConfig):  # conf/closed_loop.yaml
+    sense_radius: float = MISSING
+    episodes: int = MISSING
+    truth: Truth = MISSING
+    recording: str | None = MISSING
+
+
+@dataclass
+class Sites:
+    bodies: Any = MISSING  # `all` or a list of names
+    lat_step: float = MISSING
+    lon_step: float = MISSING
+    min_steps: int = MISSING
+
+
+@dataclass
+class SitesConfig(RunConfig):  # conf/sites.yaml
+    sites: Sites = MISSING
+
+
+@dataclass
+class PlannerArch:
+    arch: str = MISSING
+    hidden: int = MISSING
+    dilations: list[int] | None = MISSING
+
+
+@dataclass
+class TerrainDistribution:  # hopper_rl.terrain.distribution.Distribution's arguments
+    min_side: int = MISSING
+    max_side: int = MISSING
+    families: list[str] = MISSING
+    perturb_probability: float = MISSING
+    perturb_max_percent: float = MISSING
+    min_distance: int = MISSING
+    seed: int = MISSING
+
+
+@dataclass
+class PretrainTrain:
+    steps: int = MISSING
+    batch_size: int = MISSING
+    new_maps_per_step: int = MISSING
+    memory: int = MISSING
+    lr: float = MISSING
+    value_noise: list[float] = MISSING
+    reward_jitter: bool = MISSING
+    max_seconds: float = MISSING
+    eval_every: int = MISSING
+    eval_maps: int = MISSING
+
+
+@dataclass
+class PretrainTestSet:
+    count: int = MISSING
+    height: int | None = MISSING
+    width: int | None = MISSING
+
+
+@dataclass
+class PretrainConfig(RunConfig):  # conf/pretrain.yaml
+    planner: PlannerArch = MISSING
+    terrains: TerrainDistribution = MISSING
+    train: PretrainTrain = MISSING
+    test_sets: dict[str, PretrainTestSet] = MISSING
+
+
+TOP_SCALARS = ("seed", "threads", "resume", "progress")  # RunConfig's own values (the rest are blocks)
 
 
 def check_top(cfg: DictConfig) -> None:
-    """The top-level scalars (not in a schema: each entry point's top level holds its own keys)."""
+    """The top-level scalars' rules (their types are RunConfig's; a config built by hand is untyped)."""
     _integer(cfg, "seed")
     _require(isinstance(cfg.get("resume", False), bool), f"resume must be true or false, got {cfg.get('resume')!r}")
 
@@ -568,6 +665,13 @@ SCHEMAS: dict[tuple[str, str], type] = {
     (f"{GROUP}/agent", "tabular"): TabularAgent,
     (f"{GROUP}/replay", "uniform"): UniformReplay,
     (f"{GROUP}/replay", "prioritized"): PrioritizedReplay,
+    # the primary configs: conf/config.yaml `- hopper_schema/top@_here_: run`, and each entry point's
+    # own file `- override hopper_schema/top@_here_: evaluate`
+    (f"{GROUP}/top", "run"): RunConfig,
+    (f"{GROUP}/top", "evaluate"): EvaluateConfig,
+    (f"{GROUP}/top", "closed_loop"): ClosedLoopConfig,
+    (f"{GROUP}/top", "sites"): SitesConfig,
+    (f"{GROUP}/top", "pretrain"): PretrainConfig,
 }
 
 # Each topic's checks, in the order a run reports them (the first failing one is the error).

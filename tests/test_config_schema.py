@@ -99,9 +99,15 @@ def _any_fields(cls: type) -> list[str]:
     return out
 
 
+TOPS = [cls for (group, _), cls in schema.SCHEMAS.items() if group == f"{schema.GROUP}/top"]
+
+
 def test_no_field_swallows_typos_but_the_one_checked_by_validate():
     loose = {f"{cls.__name__}.{name}" for cls in set(schema.SCHEMAS.values()) for name in _any_fields(cls)}
-    assert loose == {"DQNAgent.learning_reward"}
+    # the primary configs' group blocks: each is typed by the option chosen (next test), and
+    # checkpoint is a path in evaluate and closed_loop; sites.bodies is a value (`all` or a list)
+    groups = {f"{cls.__name__}.{g}" for cls in TOPS for g in ("checkpoint", "terrain", "replay", "agent")}
+    assert loose == {"DQNAgent.learning_reward", "SitesConfig.sites.bodies"} | groups
 
 
 @pytest.mark.parametrize("command", COMMANDS[:6] + (("agent=tabular",), ("terrain=body",), ("terrain=file",)))
@@ -116,7 +122,8 @@ def test_every_group_composes_onto_its_schema(command):
 def test_every_schema_is_named_by_a_conf_file():
     text = "\n".join(p.read_text() for p in (ROOT / "conf").rglob("*.yaml"))
     for group, name in schema.SCHEMAS:
-        entry = f"/{group}/{name}@_here_" if "/" in group else f"{group}@{name}: {name}"
+        entry = f"{group}@_here_: {name}" if group.endswith("/top") else \
+            f"/{group}/{name}@_here_" if "/" in group else f"{group}@{name}: {name}"
         assert entry in text, entry
 
 
@@ -151,10 +158,36 @@ def _cli(module: str, *args: str) -> subprocess.CompletedProcess:
                                 "dqn, dueling, fast, tabular); did you mean agent=double_dueling?"),
     (("env.num_envs=x",), "error: Error merging override env.num_envs=x: Value 'x' of type 'str' could not be "
                           "converted to Integer"),
+    # the top level is typed too (RunConfig): a typo, and a value of the wrong type
+    (("sed=1",), "error: Could not override 'sed': Key 'sed' not in 'RunConfig'; did you mean seed?"),
+    (("progress=maybe",), "error: Error merging override progress=maybe: Value 'maybe' is not a valid bool (type str)"),
 ])
 def test_the_cli_reports_a_config_error_on_one_line(args, line):
     r = _cli("hopper_rl.plan", *args)
     assert r.returncode == 2 and r.stdout == "" and r.stderr.splitlines() == [line], r.stderr
+
+
+# each entry point's own top-level keys, typed by its primary config's schema: a typo, a wrong type
+OWN_KEYS = [
+    ("evaluate", "recordin=x", "Key 'recordin' not in 'EvaluateConfig'; did you mean recording?"),
+    ("evaluate", "slip_episodes=many", "Value 'many' of type 'str' could not be converted to Integer"),
+    ("closed_loop", "truth.percnt=1", "Key 'percnt' not in 'Truth'; did you mean truth.percent?"),
+    ("closed_loop", "episodes=some", "Value 'some' of type 'str' could not be converted to Integer"),
+    ("pretrain", "train.stpes=1", "Key 'stpes' not in 'PretrainTrain'; did you mean train.steps?"),
+    ("pretrain", "test_sets.mixed.cout=1", "Key 'cout' not in 'PretrainTestSet'; did you mean test_sets.mixed.count?"),
+    ("pretrain", "train.reward_jitter=perhaps", "Value 'perhaps' is not a valid bool"),
+    ("sites", "sites.lat_stp=1", "Key 'lat_stp' not in 'Sites'; did you mean sites.lat_step?"),
+    ("config", "threads=1.5", "Value '1.5' of type 'float' could not be converted to Integer"),
+    ("config", "resum=true", "Key 'resum' not in 'RunConfig'; did you mean resume?"),
+]
+
+
+@pytest.mark.parametrize("config_name,override,says", OWN_KEYS)
+def test_the_top_level_and_each_entry_points_own_keys_are_typed(config_name, override, says):
+    with pytest.raises(HydraException) as err:
+        compose_cfg(override, config_name=config_name)
+    message = one_line(err.value)
+    assert says in message and "\n" not in message, message
 
 
 ENTRY_POINTS = ("hopper_rl.run", "hopper_rl.plan", "hopper_rl.evaluate", "hopper_rl.closed_loop",
@@ -179,4 +212,4 @@ def test_help_lists_the_groups_and_the_most_used_keys(module):
 def test_help_shows_the_values_this_command_line_gives_and_the_entry_points_own_keys():
     out = _cli("hopper_rl.evaluate", "agent=tabular", "--help").stdout
     assert "agent.lr (float: 0.5)" in out and "env.num_envs (int: 256)" in out
-    assert "This command's own keys:\ncheckpoint (any: null)\nrecording (any: null)" in out
+    assert "This command's own keys:\ncheckpoint (any: null)\nrecording (str or null: null)" in out

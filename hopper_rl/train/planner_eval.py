@@ -69,8 +69,9 @@ def summarize(rows: Iterable[dict[str, Any]]) -> dict[str, Any]:
 
 
 # The sweep's end screen (hopper_rl.sweep_progress.SweepSummary) scores a planner on at most this
-# many of the sweep's distinct maps: each is one inference and one oracle solve, about two seconds
-# on a 30 x 30 map here, and a sweep over many windows (terrain=body) should not wait on them all.
+# many of the sweep's distinct maps: each is one inference and one oracle solve, 3-4 s on a
+# 30 x 30 map on this loaded machine, and a sweep over many windows (terrain=body) should not
+# wait on them all.
 SWEEP_MAPS = 4
 # the run overrides that choose the map and the rewards, handed on to the evaluate command
 MAP_KEYS = ("terrain", "exp", "env")
