@@ -152,3 +152,6 @@ def test_slow_blocks(block, mirror):
                          "summary.json"):
                 assert (job / name).exists(), (job, name)
         assert "first success" in out and "the paper" in out, out[-3000:]
+        # beside the paper's agent, the pre-trained planner on the same map (its numbers against
+        # the oracle: tests/test_make_run_screen.py)
+        assert re.search(r"planner   : B\+4% \(jobs 0-7\): energy [\d.]+ in \d+ steps; oracle", out), out[-3000:]
