@@ -1,7 +1,9 @@
 # The one config tree behind every entry point (run, plan, evaluate).
 defaults:
   # the typed schemas of the settings below (hopper_rl/schema.py): a key they lack, or a value of
-  # the wrong type, fails while composing
+  # the wrong type, fails while composing. The top level's first (RunConfig: seed, threads, ...);
+  # each entry point's own file overrides it with its schema (conf/evaluate.yaml: evaluate).
+  - hopper_schema/top@_here_: run
   - hopper_schema@env: env
   - hopper_schema@collector: collector
   - hopper_schema@eval: eval
@@ -78,5 +80,6 @@ hydra:
     # sweep_report's errors and exit status come last.
     sweep_summary:            # one end screen for the sweep's jobs (every launcher)
       _target_: hopper_rl.sweep_progress.SweepSummary
+      planner: pretrained     # beside the jobs, this planner scored on their maps (null: none)
     sweep_progress:           # one bar for all jobs' frames, with ETA (basic and joblib launchers)
       _target_: hopper_rl.sweep_progress.SweepProgress
