@@ -113,15 +113,15 @@ def _evals(run_dir: Path) -> list[dict]:
 
 
 def test_snapshots_are_the_run_s_own_networks(tmp_path):
-    """Two seeds on the 6 x 6 map, 3 000 frames, a snapshot every 1 000."""
+    """Two seeds on the 6 x 6 map, 2 000 frames, a snapshot every 500."""
     torch.set_num_threads(1)
-    over = [*TINY, "collector.total_frames=3000", "eval.every_frames=1000"]
-    cfgs = [compose_cfg(*over, f"seed={s}", "checkpoint.every_frames=1000") for s in (0, 1)]
+    over = [*TINY, "collector.total_frames=2000", "eval.every_frames=500"]
+    cfgs = [compose_cfg(*over, f"seed={s}", "checkpoint.every_frames=500") for s in (0, 1)]
     dirs = [tmp_path / "snap" / f"s{s}" for s in (0, 1)]
     snaps = q_trace.train_with_snapshots(cfgs, dirs)
     assert engine.atomic_save.__module__ == "hopper_rl.train.checkpoint"  # the writer is put back
-    assert [[(s.frames, s.status) for s in k] for k in snaps] == [[(1000, "periodic"), (2000, "periodic"),
-                                                                  (3000, "finished")]] * 2
+    assert [[(s.frames, s.status) for s in k] for k in snaps] == [[(500, "periodic"), (1000, "periodic"),
+                                                                  (1500, "periodic"), (2000, "finished")]] * 2
     # the same group trained directly, without periodic checkpoints or the wrapper
     direct = [compose_cfg(*over, f"seed={s}") for s in (0, 1)]
     ddirs = [tmp_path / "direct" / f"s{s}" for s in (0, 1)]
@@ -141,9 +141,9 @@ def test_snapshots_are_the_run_s_own_networks(tmp_path):
         assert q_trace.check_against_evals(traces, [s.frames for s in snaps[k]], dirs[k]) == 0
         logged = {int(r["frames"]): float(r["value_change"]) for r in _evals(dirs[k])}
         starts = [t["v_start"] for t in traces]
-        for i in (1, 2):
-            assert abs(starts[i] - starts[i - 1]) == pytest.approx(logged[1000 * (i + 1)], abs=1e-5)
-        assert len({round(v, 9) for v in starts}) == 3  # three different networks, not one thrice
+        for i in (1, 2, 3):
+            assert abs(starts[i] - starts[i - 1]) == pytest.approx(logged[500 * (i + 1)], abs=1e-5)
+        assert len({round(v, 9) for v in starts}) == 4  # four different networks, not one four times
 
 
 def test_recording_reads_back(tmp_path):
