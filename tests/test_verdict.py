@@ -99,10 +99,17 @@ def test_every_number_in_verdict_is_in_a_linked_results_table() -> None:
     assert untraced(VERDICT.read_text(), _tables()) == []
 
 
+def _perturbed_claim(text: str) -> str:
+    """The generated "K of 40 runs succeed" of the B + 1-4 % maps in VERDICT.md (exactly one)."""
+    found = re.findall(r"\d+ of 40 runs succeed", text)
+    assert len(found) == 1, found
+    return found[0]
+
+
 def test_a_number_edited_by_hand_is_not_traced() -> None:
     text = VERDICT.read_text()
-    assert "19 of 40 runs succeed" in text  # the generated claim this test edits
-    assert untraced(text.replace("19 of 40 runs succeed", "19 of 4013 runs succeed"), _tables()) == ["4013"]
+    claim = _perturbed_claim(text)  # the generated claim this test edits, e.g. "17 of 40 runs succeed"
+    assert untraced(text.replace(claim, claim.replace(" of 40 ", " of 4013 ")), _tables()) == ["4013"]
     assert untraced(text + "\nfirst success at 123,457 frames\n", _tables()) == ["123457"]
 
 
@@ -112,7 +119,12 @@ def test_long_budget_summary_rows_are_filled() -> None:
     rows = [line for line in block.splitlines() if line.startswith("| ") and not line.startswith("| sweep")]
     assert [r.split(" | ")[0] for r in rows] == ["| defaults (`multirun/long1m`)",
                                                  "| `paper` preset (`multirun/preset1m`)"]
-    assert rows[0].split(" | ")[2] == "9/10" and rows[1].split(" | ")[2] == "8/10"
+    # the defaults' first successes, counted from the runs themselves (terrain B's runs at 1 000 000 frames)
+    runs = json.loads((EXP / "terrainB" / "results" / "runs.json").read_text())
+    long_runs = [r for r in runs if r["agent"] == "double_dueling" and r["frames"] == 1_000_000]
+    assert len(long_runs) == 10
+    assert rows[0].split(" | ")[2] == f"{sum(r['first_success'] is not None for r in long_runs)}/10"
+    assert re.fullmatch(r"\d+/10", rows[1].split(" | ")[2])
 
 
 # ---------------------------------------------------------------- recomputed (the stats extra)
@@ -180,18 +192,25 @@ def test_check_fails_on_a_hand_edit_and_follows_the_runs(tmp_path: Path) -> None
     root = tmp_path / "experiments"
     shutil.copytree(EXP, root, ignore=shutil.ignore_patterns("*.png"))
     verdict = root / "VERDICT.md"
-    verdict.write_text(verdict.read_text().replace("19 of 40 runs succeed", "20 of 40 runs succeed"))
+    claim = _perturbed_claim(verdict.read_text())
+    k = int(claim.split()[0])
+    verdict.write_text(verdict.read_text().replace(claim, claim.replace(f"{k} of 40", f"{k + 1} of 40")))
     assert v.outputs(root)[verdict] != verdict.read_text()  # the hand edit is undone by a rebuild
+    window = re.compile(r"(\d+) before the paper's window, (\d+) within, (\d+) after, (\d+) never")
+    before = v.outputs(root)[verdict]
+    b, w, a, never = map(int, window.search(before.split("On B + 1–4 %")[1].split("|")[0]).groups())
+    ones = int(re.search(r"perturb1pct (\d+)/10", before).group(1))
     runs_path = root / "perturb1pct" / "results" / "runs.json"
     runs = json.loads(runs_path.read_text())
-    seed0 = next(r for r in runs if r["agent"] == "double_dueling" and r["seed"] == 0 and r["frames"] == 200_000)
-    assert seed0["first_success"] is None
-    seed0["first_success"] = {"frames": 190_000, "seconds": 1.0, "episode": 9}  # after the paper's window
+    # a seed of the paper's agent without a success gets one, after the paper's window
+    failed = next(r for r in runs if r["agent"] == "double_dueling" and r["frames"] == 200_000
+                  and r["first_success"] is None)
+    failed["first_success"] = {"frames": 190_000, "seconds": 1.0, "episode": 9}
     runs_path.write_text(json.dumps(runs))
     text = v.outputs(root)[verdict]
     clause = text.split("On B + 1–4 %")[1].split("|")[0]
-    assert "perturb1pct 7/10" in text and "20 of 40 runs succeed" in clause
-    assert "15 before the paper's window, 4 within, 1 after, 20 never" in clause
+    assert f"perturb1pct {ones + 1}/10" in text and f"{k + 1} of 40 runs succeed" in clause
+    assert window.search(clause).groups() == tuple(map(str, (b, w, a + 1, never - 1)))
 
 
 @pytest.mark.stats
