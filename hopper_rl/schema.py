@@ -123,25 +123,25 @@ class TerrainBase:
 
 
 @dataclass
-class SurfaceTerrain(TerrainBase):  # terrain=A | B
+class GridTerrain(TerrainBase):  # the generated maps: their size in cells
     height: int = MISSING
     width: int = MISSING
+
+
+@dataclass
+class SurfaceTerrain(GridTerrain):  # terrain=A | B
     l: float = MISSING  # noqa: E741  (bouncing height, §2.1)
     scale: float = MISSING
 
 
 @dataclass
-class DiscreteTerrain(TerrainBase):  # terrain=discrete
-    height: int = MISSING
-    width: int = MISSING
+class DiscreteTerrain(GridTerrain):  # terrain=discrete
     seed: int = MISSING
     plateaus: int = MISSING
 
 
 @dataclass
-class DiscretePaperTerrain(TerrainBase):  # terrain=discrete_paper
-    height: int = MISSING
-    width: int = MISSING
+class DiscretePaperTerrain(GridTerrain):  # terrain=discrete_paper
     seed: int = MISSING
     rectangles: int = MISSING
     min_side: int = MISSING
@@ -150,12 +150,10 @@ class DiscretePaperTerrain(TerrainBase):  # terrain=discrete_paper
 
 
 @dataclass
-class BodyTerrain(TerrainBase):  # terrain=body
+class BodyTerrain(GridTerrain):  # terrain=body (height, width: the window's cells)
     body: str = MISSING
     site: list[float] = MISSING  # [lat, lon] degrees
     window: float | None = MISSING  # m, a side
-    height: int = MISSING
-    width: int = MISSING
     l: float | None = MISSING  # noqa: E741
     gravity: bool = MISSING
     models: str | None = MISSING

@@ -9,7 +9,8 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.data import Categorical
 
-from hopper_rl.agents import TargetValues, make_actor, make_loss, make_qnet, make_replay
+from hopper_rl.agents import discounts, make_actor, make_loss, make_qnet, make_replay
+from hopper_rl.agents.group import StackedQNet
 from hopper_rl.train.engine import train
 
 SPEC = Categorical(4, shape=(), dtype=torch.int64)
@@ -72,16 +73,25 @@ def test_double_dqn_target_differs_from_dqn():
         a = copy.deepcopy(agent)
         a.double = double
         net = copy.deepcopy(qnet)
-        loss, _ = make_loss(a, make_actor(net, SPEC))
+        loss, _ = make_loss(a, make_actor(net, SPEC))  # TorchRL's DQNLoss: the reference
         # make the target net differ from the evaluation net, identically for both variants
         with torch.no_grad():
             for p in loss.target_value_network_params.values(True, True):
                 p.add_(torch.randn_like(p, generator=torch.Generator().manual_seed(p.numel())))
-        tv = TargetValues(loss, net, float(a.gamma))
+        # the engine's loss over the same online and target weights, a group of one
+        stacked = StackedQNet([net], str(a.activation))
+        engine, _ = make_loss(a, make_actor(stacked, SPEC), stacked)
+        target_net = copy.deepcopy(net)
+        with loss.target_value_network_params.to_module(loss.value_network):
+            target_net.load_state_dict(net.state_dict())
+        with torch.no_grad():
+            engine.target_value_network_params.flatten_keys()["module.0.module.flat"].copy_(
+                stacked.flat_from([target_net.state_dict()]))
         b = _batch()
-        y = tv(b["next", "reward"].squeeze(-1), b["next", "observation"], b["next", "terminated"].squeeze(-1))
+        discount = discounts(float(a.gamma), b["next", "terminated"].squeeze(-1))
+        y = engine.td_target(b["next", "reward"].squeeze(-1)[None], b["next", "observation"][None], discount[None])[0]
         loss(b)
-        # DQNLoss's own squared TD error must match our targets: (Q(s,a) - y)^2
+        # DQNLoss's own squared TD error must match the engine's targets: (Q(s,a) - y)^2
         q_sa = net(b["observation"]).gather(-1, b["action"].unsqueeze(-1)).squeeze(-1)
         torch.testing.assert_close(b["td_error"].squeeze(-1), (q_sa - y).pow(2).detach(), rtol=1e-4, atol=1e-5)
         losses[double] = y
@@ -95,18 +105,17 @@ def test_hard_update_copies_every_k_learning_steps():
     a.target_update_interval = 3
     net = make_qnet(a, 3)
     loss, updater = make_loss(a, make_actor(net, SPEC))
-    tv = TargetValues(loss, net, 0.9)
+    online = loss.value_network_params.flatten_keys()
+    target = loss.target_value_network_params.flatten_keys()
 
     def same() -> bool:
-        return all(torch.equal(p, q) for p, q in zip(net.parameters(), tv.target.parameters(), strict=True))
+        return all(torch.equal(online[k], target[k]) for k in online.keys())
 
     for call in range(1, 7):
         with torch.no_grad():
             for p in net.parameters():
                 p.add_(0.1)
         updater.step()
-        if call % 3 == 0:
-            tv.sync()
         assert same() == (call % 3 == 0), call
 
 
@@ -137,20 +146,26 @@ def test_uniform_replay_is_not_prioritized():
 
 
 # ---------------------------------------------------------------------------------------------
-# The learning step, exactly: PlainDQNLoss = DQNLoss, PER priorities, β schedule, target copies
+# The engine's loss through TorchRL's LossModule interface (forward) = DQNLoss, keys included
 # ---------------------------------------------------------------------------------------------
 def _reference_pair(agent, weights: bool, reward_key: str = "reward"):
-    """PlainDQNLoss and TorchRL's DQNLoss over one network with one (perturbed) target."""
+    """The engine's GroupDQNLoss (a group of one) and TorchRL's DQNLoss over one network with one
+    (perturbed) target."""
     torch.manual_seed(3)
-    qnet = make_qnet(agent, 3)
-    plain, _ = make_loss(agent, make_actor(qnet, SPEC), qnet)
-    ref_net = copy.deepcopy(qnet)
+    single = make_qnet(agent, 3)
+    ref_net = copy.deepcopy(single)
+    stacked = StackedQNet([single], str(agent.activation))
+    engine, _ = make_loss(agent, make_actor(stacked, SPEC), stacked)
     ref, _ = make_loss(agent, make_actor(ref_net, SPEC))
     with torch.no_grad():
-        for p in plain.target_value_network_params.values(True, True):
+        for p in ref.target_value_network_params.values(True, True):
             p.add_(torch.randn_like(p))
-        ref.target_value_network_params.update_(plain.target_value_network_params.clone())
-    for loss in (plain, ref):
+        target_net = copy.deepcopy(ref_net)
+        with ref.target_value_network_params.to_module(ref.value_network):
+            target_net.load_state_dict(ref_net.state_dict())
+        engine.target_value_network_params.flatten_keys()["module.0.module.flat"].copy_(
+            stacked.flat_from([target_net.state_dict()]))
+    for loss in (engine, ref):
         loss.set_keys(reward=reward_key)
     batch = _batch()
     batch["next", "terminated"][::3] = True
@@ -158,56 +173,27 @@ def _reference_pair(agent, weights: bool, reward_key: str = "reward"):
         batch["next", reward_key] = batch["next", "reward"] * 2 - 1
     if weights:
         batch["priority_weight"] = torch.rand(len(batch))
-    return plain, qnet, ref, ref_net, batch
+    return engine, stacked, ref, ref_net, batch
 
 
 @pytest.mark.parametrize("name,reduction,weights,reward_key", [
     ("dqn", "mean", False, "reward"), ("double", "mean", True, "reward"),
     ("double_dueling", "mean", True, "learning_reward"), ("dueling", "sum", True, "reward"),
     ("double", "sum", False, "learning_reward")])
-def test_plain_dqn_loss_equals_torchrl_dqn_loss(name, reduction, weights, reward_key):
+def test_engine_loss_forward_equals_torchrl_dqn_loss(name, reduction, weights, reward_key):
     agent = _agent(name)
     agent.loss_reduction = reduction
-    plain, qnet, ref, ref_net, batch = _reference_pair(agent, weights, reward_key)
-    b1, b2 = batch.clone(), batch.clone()
-    out, expected = plain(b1)["loss"], ref(b2)["loss"]
-    torch.testing.assert_close(out, expected, rtol=1e-6, atol=1e-7)
-    torch.testing.assert_close(b1["td_error"], b2["td_error"], rtol=1e-6, atol=1e-7)
+    engine, stacked, ref, ref_net, batch = _reference_pair(agent, weights, reward_key)
+    b1, b2 = batch.clone().unsqueeze(0), batch.clone()
+    out, expected = engine(b1)["loss"], ref(b2)["loss"]
+    # float tolerance: the stacked net multiplies with bmm, TorchRL's with linear (another sum order)
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(b1["td_error"][0], b2["td_error"], rtol=1e-5, atol=1e-5)
     out.backward()
     expected.backward()
-    for p, q in zip(qnet.parameters(), ref_net.parameters(), strict=True):
-        torch.testing.assert_close(p.grad, q.grad, rtol=1e-5, atol=1e-7)
-
-
-@pytest.mark.parametrize("name,weights", [("double_dueling", True), ("dqn", False)])
-def test_plain_dqn_loss_on_a_rovers_by_steps_batch_equals_dqn_loss_on_the_flat_batch(name, weights):
-    # a (rovers, steps) batch: the Q values are (4, 4, 4), so only the last dimension is the action's
-    plain, qnet, ref, ref_net, batch = _reference_pair(_agent(name), weights)
-    b2 = batch.clone()
-    b1 = batch.clone().reshape(4, 4)
-    out, expected = plain(b1)["loss"], ref(b2)["loss"]
-    torch.testing.assert_close(out, expected, rtol=1e-6, atol=1e-7)
-    assert b1["td_error"].shape == (4, 4, 1)
-    torch.testing.assert_close(b1["td_error"].reshape(16, 1), b2["td_error"], rtol=1e-6, atol=1e-7)
-
-
-def test_plain_dqn_loss_target_follows_hard_update_and_checkpoint_loads():
-    agent = _agent("double_dueling")
-    agent.target_update_interval = 2
-    qnet = make_qnet(agent, 3)
-    loss, updater = make_loss(agent, make_actor(qnet, SPEC), qnet)
-    x = torch.randn(5, 3)
-    with torch.no_grad():
-        for p in qnet.parameters():
-            p.add_(0.5)
-    assert not torch.equal(loss.nets.target(x), qnet(x))
-    updater.step()
-    updater.step()  # call K = 2: HardUpdate copies in place into the tensors the target net uses
-    assert torch.equal(loss.nets.target(x), qnet(x))
-    saved = {k: v + 1.0 for k, v in loss.target_value_network_params.state_dict().items()}
-    loss.load_target_state_dict(saved)
-    assert not torch.equal(loss.nets.target(x), qnet(x))
-    assert all(torch.equal(a, b) for a, b in zip(loss.nets.target.state_dict().values(), saved.values(), strict=True))
+    grads = {n: p.grad for n, p in ref_net.named_parameters()}
+    for n, g in stacked.state_dict_of(0, stacked.flat.grad).items():
+        torch.testing.assert_close(g, grads[n], rtol=1e-5, atol=1e-6)
 
 
 def test_training_core_reads_no_private_attribute_of_another_object():

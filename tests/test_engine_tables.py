@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections import Counter
 
 import pytest
 import torch
@@ -16,7 +17,7 @@ from torchrl.objectives import DQNLoss
 
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet
 from hopper_rl.agents.group import StackedQTable
-from hopper_rl.agents.learning import duplicate_weights, learning_reward_table, weight_duplicates
+from hopper_rl.agents.learning import duplicate_weights, learning_reward_table
 from hopper_rl.env import make_env
 from hopper_rl.errors import HopperError
 from hopper_rl.train.engine import Learners, Rovers, job_status, train, train_group
@@ -42,22 +43,24 @@ def test_stacked_tables_are_k_q_tables_and_round_trip():
     assert torch.equal(stacked.flat_from([stacked.state_dict_of(k) for k in range(3)]), stacked.flat.detach())
 
 
-def test_batched_duplicate_weights_are_the_single_agents_per_agent():
+def _copies_weights(move: list[int]) -> list[float]:
+    """1 / (copies of each move in one agent's minibatch), counted independently of the engine."""
+    copies = Counter(move)
+    return [1.0 / copies[m] for m in move]
+
+
+def test_batched_duplicate_weights_are_each_agents_own_counts():
     gen = torch.Generator().manual_seed(0)
     move = torch.randint(0, 10, (3, 40), generator=gen)  # few moves: many duplicates
     weight = duplicate_weights(move)
     for k in range(3):
-        cell, action = move[k] // 4, move[k] % 4
-        width = 5
-        td = TensorDict({"cell": torch.stack([cell % width, cell // width], -1), "action": action}, [40])
-        weight_duplicates(td, width)
-        assert torch.equal(weight[k], td["priority_weight"])
+        assert weight[k].tolist() == pytest.approx(_copies_weights(move[k].tolist()))
 
 
 def test_one_table_update_is_torchrls_dqnloss_with_the_duplicate_weights(tmp_path):
     # Three agents' Q tables with agent=tabular's learning reward, summed L2 loss, SGD and duplicate
     # weights: one engine update, redone per agent with TorchRL's DQNLoss on the agent's own
-    # QTable and the loop's weight_duplicates: same loss, same new table.
+    # QTable and the duplicate weights counted independently: same loss, same new table.
     jobs = _jobs(tmp_path, [0, 1, 2], "agent=tabular", "agent.target_update_interval=1000", "agent.batch_size=64")
     rovers = Rovers(jobs)
     ln = Learners(jobs, rovers)
@@ -74,7 +77,6 @@ def test_one_table_update_is_torchrls_dqnloss_with_the_duplicate_weights(tmp_pat
     loss_before = ln.loss_sum.clone()
     ln.learn(uniform, None)
     a = jobs[0].cfg.agent
-    width = jobs[0].inputs.terrain.width
     learning = learning_reward_table(rovers.envs[0], a)
     for k in range(3):
         table = make_qnet(a, 1, num_states=36)
@@ -90,11 +92,10 @@ def test_one_table_update_is_torchrls_dqnloss_with_the_duplicate_weights(tmp_pat
         ended = batch["discount"][k][:, None] == 0
         td = TensorDict({
             "observation": batch["obs"][k], "action": batch["action"][k],
-            "cell": torch.stack([cell % width, cell // width], -1),
+            "priority_weight": torch.tensor(_copies_weights((cell * 4 + batch["action"][k]).tolist())),
             "next": {"observation": batch["next_obs"][k], "reward": batch["reward"][k][:, None],
                      "terminated": ended, "done": ended},
         }, [ln.batch_size])
-        weight_duplicates(td, width)
         loss = loss_fn(td)["loss"]
         assert float(loss.detach()) == pytest.approx(float(ln.loss_sum[k] - loss_before[k]), rel=1e-5)
         optim.zero_grad()

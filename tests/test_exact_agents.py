@@ -6,7 +6,8 @@ HardUpdate's copy schedule, the TD targets (DQN and Double DQN) of a hand-built 
 terminated and a truncated row, its accumulated Qtarget, prioritized replay's priorities and
 importance weights on TorchRL's buffer, β annealing, the converged-episode indicator and the
 stopping rule, agent=tabular's learning reward and its duplicate weights on a non-square map.
-(The loop's own learning step is tested by the training-core tests.)
+The engine's loss (``GroupDQNLoss``, a group of one here) is pinned beside TorchRL's ``DQNLoss``,
+its single-agent reference. (The engine's own learning step is tested in ``test_vectorized.py``.)
 """
 
 from __future__ import annotations
@@ -24,19 +25,10 @@ from tensordict import TensorDict
 from torchrl.data import Categorical
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler
 
-from hopper_rl.agents import (
-    TargetValues,
-    anneal_beta,
-    is_prioritized,
-    learning_reward_postproc,
-    make_actor,
-    make_loss,
-    make_qnet,
-    make_replay,
-    weight_duplicates,
-)
+from hopper_rl.agents import anneal_beta, discounts, is_prioritized, make_actor, make_loss, make_qnet, make_replay
+from hopper_rl.agents.group import GroupDQNLoss, StackedQNet, StackedQTable
+from hopper_rl.agents.learning import duplicate_weights, learning_reward_table
 from hopper_rl.agents.networks import QTable
-from hopper_rl.agents.replay import replay_keys
 from hopper_rl.env.hopper_env import HopperEnv
 from hopper_rl.env.rules import Rewards
 from hopper_rl.errors import HopperError
@@ -63,25 +55,18 @@ def _pairs(loss) -> list[tuple[torch.Tensor, torch.Tensor]]:
     return [(online[k], target[k]) for k in sorted(online.keys())]
 
 
-def _weight_bias(loss) -> tuple[torch.Tensor, torch.Tensor]:
-    target = loss.target_value_network_params.flatten_keys()
-    (w,) = [target[k] for k in target.keys() if k.endswith("weight")]
-    (b,) = [target[k] for k in target.keys() if k.endswith("bias")]
-    return w, b
-
-
 # ---------------------------------------------------------------------------------------------
 # HardUpdate: the target equals the online net exactly at calls K, 2K, ... and not in between
 # ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
+@pytest.mark.parametrize("engine", [False, True], ids=["DQNLoss", "GroupDQNLoss"])
 @pytest.mark.parametrize("interval", [1, 3, 4])
-def test_hard_update_copies_exactly_at_multiples_of_k(interval, plain):
+def test_hard_update_copies_exactly_at_multiples_of_k(interval, engine):
     a = _agent("dqn", target_update_interval=interval)
     torch.manual_seed(0)
-    qnet = torch.nn.Linear(3, 4)
+    qnet = StackedQNet([make_qnet(a, 3)], "relu") if engine else torch.nn.Linear(3, 4)
     net = make_actor(qnet, SPEC)
-    loss, updater = make_loss(a, net, qnet if plain else None)
-    x = torch.randn(5, 3)
+    loss, updater = make_loss(a, net, qnet if engine else None)
+    x = torch.randn(1, 5, 3)
     copied: list[torch.Tensor] | None = None
     for call in range(1, 3 * interval + 3):
         with torch.no_grad():  # the online net moves before every learning step
@@ -90,9 +75,12 @@ def test_hard_update_copies_exactly_at_multiples_of_k(interval, plain):
         before = [t.clone() for _, t in _pairs(loss)]
         updater.step()
         pairs = _pairs(loss)
-        if plain:  # the loop's loss: its plain target net computes with the loss's target tensors
+        if engine:  # the engine's target net computes with the loss's target tensors, copied or not
+            ((_, target),) = pairs
+            reference = copy.deepcopy(qnet)
             with torch.no_grad():
-                assert torch.equal(loss.nets.target(x), torch.nn.functional.linear(x, *_weight_bias(loss)))
+                reference.flat.copy_(target)
+                assert torch.equal(loss.target(x), reference(x))
         if call % interval == 0:
             assert all(torch.equal(o, t) for o, t in pairs), f"call {call}: no copy"
             copied = [t.clone() for _, t in pairs]
@@ -124,17 +112,29 @@ Y = {False: [3.0, 1.0, -1.0, -4.0], True: [0.5, -2.0, -3.0, -4.0]}
 Q_SA = [4.0, 4.0, 5.0, 9.0]  # Q_online(s, a) of the four rows
 
 
-def _table_loss(double: bool, plain: bool = False):
-    """A Q-table loss with the tables above: TorchRL's DQNLoss, or the loop's PlainDQNLoss."""
-    qnet = QTable(4)
+def _table_loss(double: bool, engine: bool = False):
+    """A Q-table loss with the tables above: TorchRL's DQNLoss on a QTable, or the engine's
+    GroupDQNLoss on a group of one (StackedQTable: its target is one flat [cells * 4] tensor)."""
+    table = QTable(4)
     with torch.no_grad():
-        qnet.q.copy_(torch.tensor(Q_ONLINE, dtype=torch.float32))
+        table.q.copy_(torch.tensor(Q_ONLINE, dtype=torch.float32))
+    qnet = StackedQTable([table]) if engine else table
     a = _agent("dqn", double=double, gamma=GAMMA, target_update_interval=1000)
-    loss, updater = make_loss(a, make_actor(qnet, SPEC), qnet if plain else None)
+    loss, updater = make_loss(a, make_actor(qnet, SPEC), qnet if engine else None)
     ((_, target),) = _pairs(loss)
     with torch.no_grad():
-        target.copy_(torch.tensor(Q_TARGET, dtype=torch.float32))
+        target.copy_(torch.tensor(Q_TARGET, dtype=torch.float32).reshape(target.shape))
     return qnet, loss, updater
+
+
+def _engine_td_target(loss: GroupDQNLoss, b: TensorDict) -> torch.Tensor:
+    """The engine's TD targets of transitions ``b`` (any batch shape): its discount
+    (``agents.discounts``, as the replay rows store it) and ``GroupDQNLoss.td_target``, K = 1."""
+    shape = b.batch_size
+    flat = b.reshape(-1)
+    discount = discounts(GAMMA, flat["next", "terminated"].squeeze(-1))
+    y = loss.td_target(flat["next", "reward"].squeeze(-1)[None], flat["next", "observation"][None], discount[None])
+    return y[0].reshape(shape)
 
 
 def _transitions() -> TensorDict:
@@ -148,32 +148,30 @@ def _transitions() -> TensorDict:
     }, batch_size=[len(ROWS)])
 
 
-@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
+@pytest.mark.parametrize("engine", [False, True], ids=["DQNLoss", "GroupDQNLoss"])
 @pytest.mark.parametrize("double", [False, True], ids=["dqn", "double"])
-def test_td_targets_of_a_hand_built_episode(double, plain):
-    qnet, loss, _ = _table_loss(double, plain)
-    tv = TargetValues(loss, qnet, GAMMA)
+def test_td_targets_of_a_hand_built_episode(double, engine):
+    qnet, loss, _ = _table_loss(double, engine)
     b = _transitions()
-    y = tv(b["next", "reward"].squeeze(-1), b["next", "observation"], b["next", "terminated"].squeeze(-1))
-    assert y.tolist() == Y[double]
-    # The loss that trains the agent agrees row by row: its td_error is (Q(s, a) - y)^2, so it
-    # masks terminated rows and bootstraps truncated ones too; its (mean L2) loss is their mean.
+    if engine:  # the targets the engine learns from and accumulates as Qtarget
+        assert _engine_td_target(loss, b).tolist() == Y[double]
+        b = b.unsqueeze(0)  # a group of one: [K = 1, B]
+    # The loss agrees row by row: its td_error is (Q(s, a) - y)^2, so it masks terminated rows
+    # and bootstraps truncated ones too; its (mean L2) loss is their mean.
     out = loss(b)
     expected = [(q - t) ** 2 for q, t in zip(Q_SA, Y[double], strict=True)]
     assert b["td_error"].reshape(-1).tolist() == pytest.approx(expected, abs=1e-5)
     assert float(out["loss"]) == pytest.approx(sum(expected) / 4)
 
 
-@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
-def test_accumulated_qtarget_of_hand_built_episodes(plain):
+def test_accumulated_qtarget_of_hand_built_episodes():
     # Two rovers, three steps. Rover 0 runs the truncated episode (rows 1-3); rover 1 runs the
     # terminated one (row 4) and then starts rows 1-2 of a new episode that is still running.
-    qnet, loss, _ = _table_loss(double=False, plain=plain)
-    tv = TargetValues(loss, qnet, GAMMA)
+    qnet, loss, _ = _table_loss(double=False, engine=True)
     b = _transitions()
     order = torch.tensor([[0, 1, 2], [3, 0, 1]])
     reward = b["next", "reward"].squeeze(-1)[order]
-    y = tv(reward, b["next", "observation"][order], b["next", "terminated"].squeeze(-1)[order])
+    y = _engine_td_target(loss, b[order])
     assert y.tolist() == [[3.0, 1.0, -1.0], [-4.0, 3.0, 1.0]]
     done = torch.tensor([[False, False, True], [True, False, False]])
     success = torch.tensor([[False, False, False], [True, False, False]])
@@ -210,7 +208,7 @@ def test_accumulated_qtarget_of_hand_built_episodes(plain):
 def test_optimizer_choice_and_refusal():
     from hopper_rl.agents import make_optimizer
 
-    qnet = QTable(4)
+    qnet = StackedQTable([QTable(4)])
     loss, _ = make_loss(_agent("dqn"), make_actor(qnet, SPEC), qnet)
     opt = make_optimizer(_agent("dqn"), loss)
     assert type(opt).__name__ == "RMSprop" and opt.param_groups[0]["lr"] == 0.0025
@@ -220,16 +218,20 @@ def test_optimizer_choice_and_refusal():
         make_optimizer(_agent("dqn", optimizer="lbfgs"), loss)
 
 
-def test_target_values_follow_the_loss_target_after_sync():
-    qnet, loss, _ = _table_loss(double=False)
-    tv = TargetValues(loss, qnet, GAMMA)
+def test_engine_td_targets_follow_the_loss_target_tensors_in_place():
+    # HardUpdate and a resume write the loss's target parameters in place; the engine's target net
+    # must read them at once (no copy to refresh), and after they are replaced, once rebound.
+    _, loss, _ = _table_loss(double=False, engine=True)
     ((_, target),) = _pairs(loss)
+    obs, reward, discount = torch.tensor([[[1.0]]]), torch.tensor([[0.0]]), torch.tensor([[GAMMA]])
+    assert loss.td_target(reward, obs, discount).tolist() == [[4.0]]  # 0.5 * max(3, 8, 0, 0)
     with torch.no_grad():
         target.fill_(2.0)
-    obs = torch.tensor([[1.0]])
-    assert tv(torch.tensor([0.0]), obs, torch.tensor([False])).tolist() == [4.0]  # stale copy: 0.5 * 8
-    tv.sync()
-    assert tv(torch.tensor([0.0]), obs, torch.tensor([False])).tolist() == [1.0]  # 0.5 * 2
+    assert loss.td_target(reward, obs, discount).tolist() == [[1.0]]  # 0.5 * 2
+    state = loss.target_value_network_params.state_dict()
+    loss.target_value_network_params.load_state_dict({k: torch.full_like(v, -6.0) for k, v in state.items()})
+    loss.bind_target()
+    assert loss.td_target(reward, obs, discount).tolist() == [[-3.0]]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -245,19 +247,20 @@ def _weights_by_index(rb, n: int = 256) -> dict[int, float]:
     return out
 
 
-@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
-def test_priorities_after_a_learning_step_are_abs_td_error_plus_eps_to_alpha(plain):
+@pytest.mark.parametrize("engine", [False, True], ids=["DQNLoss", "GroupDQNLoss"])
+def test_priorities_after_a_learning_step_are_abs_td_error_plus_eps_to_alpha(engine):
     cfg = compose_cfg("replay=prioritized").replay
     alpha, eps = float(cfg.alpha), float(cfg.eps)
-    qnet, loss, _ = _table_loss(double=False, plain=plain)
-    rb = make_replay(cfg, batch_size=4, seed=0)
+    qnet, loss, _ = _table_loss(double=False, engine=engine)
+    rb = make_replay(cfg, batch_size=4, seed=0)  # TorchRL's PrioritizedSampler, the reference
     b = _transitions()
     rb.extend(b)
     # one learning step's bookkeeping: DQNLoss writes (Q(s,a) - y)^2; the priority is |TD error|
     sample = b.clone()
     sample.set("index", torch.arange(4))
-    loss(sample)
-    sample.set("td_error", sample.get("td_error").sqrt())
+    batch = sample.unsqueeze(0) if engine else sample  # the engine's loss takes [K = 1, B]
+    loss(batch)
+    sample.set("td_error", batch.get("td_error").reshape(4, 1).sqrt())
     rb.update_tensordict_priority(sample)
     # |Q(s,a) - y| = 1, 3, 6, 13 (Q_SA - Y[dqn]); with β = 1 TorchRL's weight is p_min / p_i
     prio = [(d + eps) ** alpha for d in (1.0, 3.0, 6.0, 13.0)]
@@ -360,73 +363,57 @@ def test_fast_learning_reward_on_a_non_square_map():
     agent = compose_cfg("agent=tabular").agent
     spec = agent.learning_reward
     assert (spec.move_scale, spec.step_cost, spec.goal, spec.hazard) == (20.0, 0.02, 0.0, -1000.0)
-    postproc, key = learning_reward_postproc(_small_env(), agent)
-    assert key == "learning_reward"
-    cells = [c for c in LEARNING for _ in range(4)]
-    batch = TensorDict({"cell": torch.tensor(cells), "action": torch.tensor([0, 1, 2, 3] * len(LEARNING)),
-                        "next": {"reward": torch.full((len(cells), 1), 7.0)}}, batch_size=[len(cells)])
-    out = postproc(batch)
-    expected = torch.tensor([v for c in LEARNING for v in LEARNING[c]]).unsqueeze(-1)
-    torch.testing.assert_close(out["next", "learning_reward"], expected)
-    assert (out["next", "reward"] == 7.0).all()  # the environment's reward is left for the metrics
+    env = _small_env()
+    table = learning_reward_table(env, agent)  # [cells, 4], cells in row-major order: y * 3 + x
+    assert table.shape == (6, 4) and table.dtype == torch.float32
+    for (x, y), rewards in LEARNING.items():
+        assert table[y * 3 + x].tolist() == pytest.approx(rewards), (x, y)
+    # the environment's reward is left for the metrics (the engine stores the table's in the rows)
+    assert not torch.equal(torch.as_tensor(env.table.reward, dtype=torch.float32), table)
 
 
-def test_fast_learning_reward_follows_the_env_off_map_cost_scale_and_batch_shape():
+def test_fast_learning_reward_follows_the_env_off_map_and_cost_scale():
     agent = compose_cfg("agent=tabular").agent
     scale = np.array([[1.0, 3.0, 1.0], [1.0, 1.0, 1.0]])
     env = HopperEnv(Terrain(LEVELS, (0, 0), (2, 1), cost_scale=scale), rewards=Rewards(), off_map="hazard")
-    postproc, _ = learning_reward_postproc(env, agent)
-    # a (rovers, steps) batch as the collector gives it. The cell factor scales the whole learning
-    # move reward (step cost included): from (0, 0) up (off the map: a hazard here), right (a walk
-    # into a cell of factor 3: (20 * 0 - 0.02) * (1 + 3) / 2), down (a roll, factor 1); from (1, 0)
-    # right (a hop: (20 * -0.1 - 0.02) * (3 + 1) / 2)
-    batch = TensorDict({"cell": torch.tensor([[[0, 0], [0, 0], [0, 0]], [[1, 0], [1, 0], [1, 0]]]),
-                        "action": torch.tensor([[UP, RIGHT, DOWN], [RIGHT, RIGHT, RIGHT]])}, batch_size=[2, 3])
-    out = postproc(batch)["next", "learning_reward"]
-    assert out.shape == (2, 3, 1)
-    torch.testing.assert_close(out.squeeze(-1), torch.tensor([[-1000.0, -0.04, -1.02], [-4.04, -4.04, -4.04]]))
+    table = learning_reward_table(env, agent)
+    # The cell factor scales the whole learning move reward (step cost included): from (0, 0) up
+    # (off the map: a hazard here), right (a walk into a cell of factor 3: (20 * 0 - 0.02) * (1 + 3) / 2),
+    # down (a roll, factor 1); from (1, 0) right (a hop: (20 * -0.1 - 0.02) * (3 + 1) / 2)
+    got = [table[0, UP], table[0, RIGHT], table[0, DOWN], table[1, RIGHT]]
+    assert [float(v) for v in got] == pytest.approx([-1000.0, -0.04, -1.02, -4.04])
 
 
 def test_paper_agents_learn_from_the_environment_reward():
-    assert learning_reward_postproc(_small_env(), compose_cfg("agent=double_dueling").agent) == (None, "reward")
+    assert learning_reward_table(_small_env(), compose_cfg("agent=double_dueling").agent) is None
 
 
-def test_duplicate_weights_on_a_non_square_map():
-    # On a 2-wide, 3-high map (1, 0) and (0, 2) are states 1 and 4; an x/y swap (x * W + y) would
-    # make both state 2 and count them as copies of one entry. (On a map wider than high a swap
-    # stays one-to-one, and the weights could not tell.)
-    # A key that is not one-to-one in (state, action), e.g. state / 4 + action, would also merge
-    # ((0, 2), up) with ((0, 0), down).
-    cells = [(1, 0), (0, 2), (1, 0), (1, 2), (1, 2), (1, 2), (1, 2), (0, 0)]
-    actions = [0, 0, 0, 3, 3, 3, 1, 1]
-    sample = TensorDict({"cell": torch.tensor(cells), "action": torch.tensor(actions)}, batch_size=[8])
-    weight_duplicates(sample, width=2)
-    assert sample["priority_weight"].tolist() == pytest.approx([0.5, 1.0, 0.5, 1 / 3, 1 / 3, 1 / 3, 1.0, 1.0])
-    # prioritized replay's importance weights are multiplied, not replaced
-    prioritized = TensorDict({"cell": torch.tensor(cells), "action": torch.tensor(actions),
-                              "priority_weight": torch.tensor([2.0, 4.0, 2.0, 3.0, 3.0, 3.0, 0.5, 1.0])},
-                             batch_size=[8])
-    weight_duplicates(prioritized, width=2)
-    assert prioritized["priority_weight"].tolist() == pytest.approx([1.0, 4.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0])
+def test_duplicate_weights_count_copies_of_a_move_within_each_agent():
+    # The moves (cell * 4 + action) of two agents' minibatches. Agent 0: move 4 (cell 1, up) twice,
+    # 19 (cell 4, right) three times, 16 (cell 4, up) and 1 (cell 0, down) once. Agent 1 holds the
+    # same move numbers on its own map: they are not copies of agent 0's.
+    move = torch.tensor([[4, 16, 4, 19, 19, 19, 1, 0],
+                         [4, 4, 4, 4, 16, 19, 0, 0]])
+    weight = duplicate_weights(move)
+    assert weight.shape == (2, 8)
+    assert weight[0].tolist() == pytest.approx([0.5, 1.0, 0.5, 1 / 3, 1 / 3, 1 / 3, 1.0, 1.0])
+    assert weight[1].tolist() == pytest.approx([0.25, 0.25, 0.25, 0.25, 1.0, 1.0, 0.5, 0.5])
+    # agent 1 alone: the same weights (agent 0's moves never count as its copies)
+    assert torch.equal(duplicate_weights(move[1:])[0], weight[1])
 
 
-@pytest.mark.parametrize("plain", [False, True], ids=["DQNLoss", "PlainDQNLoss"])
-def test_fast_agent_weights_reach_the_loss(plain):
+def test_fast_agent_weights_reach_the_loss():
     # A summed L2 loss on a Q table with weights 1/k: k copies of one (cell, action) move it as
     # far as one copy would. Q = 0 everywhere, target net 0, reward r: loss = sum_i w_i r_i^2.
-    qnet = QTable(6)
+    qnet = StackedQTable([QTable(6)])
     a = copy.deepcopy(compose_cfg("agent=tabular").agent)
-    loss, _ = make_loss(a, make_actor(qnet, SPEC), qnet if plain else None)
+    loss, _ = make_loss(a, make_actor(qnet, SPEC), qnet)
     n = 3
-    sample = TensorDict({
-        "observation": torch.zeros(n, 1), "cell": torch.zeros(n, 2, dtype=torch.int64),
-        "action": torch.zeros(n, dtype=torch.int64),
-        "next": {"observation": torch.ones(n, 1), "reward": torch.full((n, 1), -2.0),
-                 "terminated": torch.ones(n, 1, dtype=torch.bool), "done": torch.ones(n, 1, dtype=torch.bool),
-                 "truncated": torch.zeros(n, 1, dtype=torch.bool)},
-    }, batch_size=[n])
-    weight_duplicates(sample, width=3)
-    assert float(loss(sample)["loss"]) == pytest.approx(4.0)  # 3 * (1/3) * (0 - (-2))^2
+    obs, action = torch.zeros(1, n, 1), torch.zeros(1, n, dtype=torch.int64)
+    weight = duplicate_weights(action * 0 + 2)  # three copies of one move
+    total, per_agent, _, _ = loss.terms(obs, action, torch.full((1, n), -2.0), torch.ones(1, n, 1),
+                                        torch.zeros(1, n), weight)
+    assert float(total) == pytest.approx(4.0) and per_agent.tolist() == pytest.approx([4.0])  # 3 * (1/3) * 2^2
 
 
 # ---------------------------------------------------------------------------------------------
@@ -502,16 +489,8 @@ def test_greedy_rollout_energy_is_rounded_to_the_oracles_decimals():
     assert g.energy == 0.112345679 == path_energy(build_model(terrain, rewards), g.path)
 
 # ---------------------------------------------------------------------------------------------
-# Replay memories: keys, kinds, seeds
+# Replay memories: kinds, seeds
 # ---------------------------------------------------------------------------------------------
-def test_replay_keys_are_what_learning_reads():
-    assert replay_keys() == ["observation", "action", ("next", "observation"), ("next", "reward"),
-                             ("next", "terminated"), ("next", "done")]
-    assert replay_keys("learning_reward", with_cell=True) == [
-        "observation", "action", ("next", "observation"), ("next", "learning_reward"), ("next", "terminated"),
-        ("next", "done"), "cell"]
-
-
 def test_replay_kinds_and_refusals():
     uniform = make_replay(compose_cfg("replay=uniform").replay, batch_size=8)
     assert not is_prioritized(uniform)
@@ -681,20 +660,17 @@ def test_replay_reads_priorities_from_the_td_error_key(sampling):
 
 def test_target_nets_are_frozen_and_get_no_gradient():
     agent = _agent("double_dueling")
-    qnet = make_qnet(agent, 3)
+    qnet = StackedQNet([make_qnet(agent, 3)], "relu")
     loss, _ = make_loss(agent, make_actor(qnet, SPEC), qnet)
-    target = loss.nets.target
+    target = loss.target
     assert target is not qnet and not any(p.requires_grad for p in target.parameters())
-    batch = TensorDict({"observation": torch.randn(4, 3), "action": torch.tensor([0, 1, 2, 3]),
-                        "next": {"observation": torch.randn(4, 3), "reward": torch.ones(4, 1),
-                                 "terminated": torch.zeros(4, 1, dtype=torch.bool),
-                                 "done": torch.zeros(4, 1, dtype=torch.bool)}}, batch_size=[4])
+    batch = TensorDict({"observation": torch.randn(1, 4, 3), "action": torch.tensor([[0, 1, 2, 3]]),
+                        "next": {"observation": torch.randn(1, 4, 3), "reward": torch.ones(1, 4, 1),
+                                 "terminated": torch.zeros(1, 4, 1, dtype=torch.bool),
+                                 "done": torch.zeros(1, 4, 1, dtype=torch.bool)}}, batch_size=[1, 4])
     loss(batch)["loss"].backward()
     assert all(p.grad is None for p in target.parameters())
     assert all(p.grad is not None for p in qnet.parameters())
-    # the Qtarget scorer's copy too
-    scorer = TargetValues(loss, qnet, 0.9)
-    assert scorer.target is not qnet and not any(p.requires_grad for p in scorer.target.parameters())
 
 
 def test_a_replay_config_without_its_torchrl_nodes_is_refused():
@@ -723,13 +699,13 @@ def test_loss_reduction_defaults_to_the_mean(reduction):
         agent["loss_reduction"] = reduction
     agent = OmegaConf.create(agent)
     torch.manual_seed(0)
-    qnet = make_qnet(agent, 3)
+    qnet = StackedQNet([make_qnet(agent, 3)], "relu")
     loss, _ = make_loss(agent, make_actor(qnet, SPEC), qnet)
     assert loss.reduction == (reduction or "mean")
-    batch = TensorDict({"observation": torch.randn(4, 3), "action": torch.tensor([0, 1, 2, 3]),
-                        "next": {"observation": torch.randn(4, 3), "reward": torch.ones(4, 1),
-                                 "terminated": torch.ones(4, 1, dtype=torch.bool),
-                                 "done": torch.ones(4, 1, dtype=torch.bool)}}, batch_size=[4])
+    batch = TensorDict({"observation": torch.randn(1, 4, 3), "action": torch.tensor([[0, 1, 2, 3]]),
+                        "next": {"observation": torch.randn(1, 4, 3), "reward": torch.ones(1, 4, 1),
+                                 "terminated": torch.ones(1, 4, 1, dtype=torch.bool),
+                                 "done": torch.ones(1, 4, 1, dtype=torch.bool)}}, batch_size=[1, 4])
     with torch.no_grad():  # every row terminal: y = r = 1, so the loss is mean((Q(s, a) - 1)^2) (l2)
         q = qnet(batch["observation"]).gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1)
     assert str(agent.loss) == "l2"

@@ -20,11 +20,10 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from torchrl.data import Categorical, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler, RandomSampler
 from torchrl.data.replay_buffers.storages import LazyTensorStorage
-from torchrl.objectives import HardUpdate
+from torchrl.objectives import DQNLoss, HardUpdate
 
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet, make_replay
-from hopper_rl.agents.group import GroupHardUpdate
-from hopper_rl.agents.loss import PlainDQNLoss
+from hopper_rl.agents.group import GroupDQNLoss, GroupHardUpdate, StackedQNet
 from hopper_rl.agents.nodes import option_for, registered, torchrl_nodes
 from hopper_rl.agents.segment_sampler import SegmentPrioritizedSampler
 from hopper_rl.errors import HopperError
@@ -36,7 +35,7 @@ SPEC = Categorical(4)
 
 def _learner(*overrides: str):
     cfg = compose_cfg(*overrides)
-    qnet = make_qnet(cfg.agent, 3)
+    qnet = StackedQNet([make_qnet(cfg.agent, 3)], str(cfg.agent.activation))  # the engine's, K = 1
     loss, updater = make_loss(cfg.agent, make_actor(qnet, SPEC), qnet)
     return cfg, loss, updater, make_optimizer(cfg.agent, loss)
 
@@ -63,7 +62,7 @@ def test_the_agent_nodes_are_torchrl_configstore_nodes(agent):
     # the target updater takes target_net_updater/hard's fields, built by TorchRL's HardUpdate subclass
     assert set(nodes.target_net_updater) - {"_target_"} <= set(registered("target_net_updater", "hard"))
     assert issubclass(hydra.utils.get_class(nodes.target_net_updater._target_), HardUpdate)
-    # the loss takes loss/dqn's fields (DQNLossConfig), built by our PlainDQNLoss factory
+    # the loss takes loss/dqn's fields (DQNLossConfig), built by our factory (GroupDQNLoss, or DQNLoss itself)
     assert set(nodes.loss) - {"_target_"} <= set(registered("loss", "dqn"))
 
 
@@ -102,9 +101,12 @@ def test_a_node_that_cannot_express_a_setting_is_refused():
     with pytest.raises(HopperError, match=r"^replay.kind=uniform but replay.torchrl.sampler builds PrioritizedSampl"):
         make_replay(cfg.replay, batch_size=8)
     cfg = compose_cfg("agent.torchrl.loss.delay_value=false")
-    qnet = make_qnet(cfg.agent, 3)
-    with pytest.raises(HopperError, match=r"^agent.torchrl.loss.delay_value=false: PlainDQNLoss needs a target"):
+    qnet = StackedQNet([make_qnet(cfg.agent, 3)], str(cfg.agent.activation))
+    with pytest.raises(HopperError, match=r"^agent.torchrl.loss.delay_value=false: the engine needs a target network$"):
         make_loss(cfg.agent, make_actor(qnet, SPEC), qnet)
+    single = make_qnet(cfg.agent, 3)  # a plain network: TorchRL's DQNLoss (no qnet), or stacked
+    with pytest.raises(HopperError, match=r"^dqn_loss takes a stacked network .*, not DuelingMlpDQNet$"):
+        make_loss(cfg.agent, make_actor(single, SPEC), single)
     with pytest.raises(HopperError, match=r"^agent.optimizer=rmsprop but agent.torchrl.optimizer.rmsprop builds Adam$"):
         _learner("agent.torchrl.optimizer.rmsprop._target_=torch.optim.Adam")
 
@@ -127,9 +129,13 @@ def test_the_optimiser_is_built_from_its_node(name, cls, extra):
 def test_the_loss_and_target_updater_are_built_from_their_nodes():
     cfg, loss, updater, _ = _learner("agent=double_dueling", "agent.target_update_interval=7", "agent.gamma=0.5",
                                      "agent.loss=smooth_l1", "agent.loss_reduction=sum")
-    assert type(loss) is PlainDQNLoss and type(updater) is GroupHardUpdate and isinstance(updater, HardUpdate)
+    assert type(loss) is GroupDQNLoss and type(updater) is GroupHardUpdate and isinstance(updater, HardUpdate)
     assert (loss.double_dqn, loss.loss_function, loss.reduction, loss.gamma) == (True, "smooth_l1", "sum", 0.5)
-    assert loss.value_estimator.gamma == 0.5 and updater.value_network_update_interval == 7
+    assert updater.value_network_update_interval == 7
+    # without a stacked network, TorchRL's DQNLoss itself from the same node, its TD(0) estimator's γ ours
+    single = make_qnet(cfg.agent, 3)
+    stock, _ = make_loss(cfg.agent, make_actor(single, SPEC))
+    assert type(stock) is DQNLoss and stock.value_estimator.gamma == 0.5 and stock.reduction == "sum"
     _, loss, updater, _ = _learner("agent=dqn", "agent.torchrl.target_net_updater.value_network_update_interval=11",
                                    "agent.torchrl.loss.double_dqn=true")
     assert updater.value_network_update_interval == 11 and loss.double_dqn is True  # from the nodes

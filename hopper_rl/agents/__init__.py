@@ -3,11 +3,9 @@ Factories are named after their config groups: ``agent`` -> :func:`make_actor` /
 ``replay`` -> :func:`make_replay`; the replay memory, loss, target updater and optimiser come from
 TorchRL's own Hydra nodes in ``replay.torchrl`` / ``agent.torchrl`` (:mod:`hopper_rl.agents.nodes`)."""
 
-from hopper_rl.agents.learning import learning_reward_postproc, weight_duplicates
-from hopper_rl.agents.loss import PlainDQNLoss, TargetValues, discounts, make_loss, make_optimizer
+from hopper_rl.agents.loss import discounts, make_loss, make_optimizer
 from hopper_rl.agents.networks import make_actor, make_qnet
-from hopper_rl.agents.replay import anneal_beta, is_prioritized, make_replay, replay_keys
+from hopper_rl.agents.replay import anneal_beta, is_prioritized, make_replay
 
-__all__ = ["anneal_beta", "discounts", "is_prioritized", "learning_reward_postproc", "make_actor", "make_loss",
-           "make_optimizer", "make_qnet", "make_replay", "PlainDQNLoss", "replay_keys", "TargetValues",
-           "weight_duplicates"]
+__all__ = ["anneal_beta", "discounts", "is_prioritized", "make_actor", "make_loss", "make_optimizer", "make_qnet",
+           "make_replay"]

@@ -1,18 +1,14 @@
-"""What the agent learns from besides the environment's reward: the learning reward (a collector
-``postproc``) and the duplicate weights of a Q table's minibatch (agent=tabular)."""
+"""What the agent learns from besides the environment's reward (agent=tabular): the learning reward
+of every move, and the duplicate weights of a Q table's minibatch."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
 
 from hopper_rl.env.hopper_env import HopperEnv
 from hopper_rl.env.rules import Rewards, transition_table
-
-LEARNING_REWARD_KEY = ("next", "learning_reward")
 
 
 def learning_rewards(rewards: Rewards, agent: Any) -> Rewards | None:
@@ -28,7 +24,15 @@ def learning_rewards(rewards: Rewards, agent: Any) -> Rewards | None:
 
 def learning_reward_table(env: HopperEnv, agent: Any) -> torch.Tensor | None:
     """The learning reward of every move, ``[cells, 4]`` (float32), or None when the agent learns
-    from the environment's reward (no ``agent.learning_reward``)."""
+    from the environment's reward (no ``agent.learning_reward``, the paper's agents).
+
+    ``agent.learning_reward`` turns each move's environment reward ``r`` into
+    ``move_scale * r - step_cost``, and sets its own goal and hazard rewards. With γ = 1 and goal 0
+    the value of a cell is minus its cost to go, the min-energy objective; the step cost breaks
+    energy ties towards fewer steps and makes wandering worse than any route. The engine stores it
+    in each transition's row, in place of the environment's reward, which the metrics keep.
+    (TorchRL's ``RewardScaling`` is affine in the whole reward, goal bonus included, so it cannot
+    express this.) Its settings are checked in :mod:`hopper_rl.train.inputs`."""
     learning = learning_rewards(env.rewards, agent)
     if learning is None:
         return None
@@ -38,51 +42,14 @@ def learning_reward_table(env: HopperEnv, agent: Any) -> torch.Tensor | None:
                            dtype=torch.float32)
 
 
-def learning_reward_postproc(env: HopperEnv, agent: Any) -> tuple[Callable | None, str]:
-    """The reward the agent learns from, as a collector ``postproc``, and its key.
-
-    ``agent.learning_reward`` (null for the paper's agents) turns each move's environment reward
-    ``r`` into ``move_scale * r - step_cost``, and sets its own goal and hazard rewards. With γ = 1
-    and goal 0 the value of a cell is minus its cost to go, the min-energy objective; the step cost
-    breaks energy ties towards fewer steps and makes wandering worse than any route. It is a table
-    lookup by (cell, action), written beside the environment's reward so metrics keep the latter.
-    (TorchRL's ``RewardScaling`` is affine in the whole reward, goal bonus included, so it cannot
-    express this.) Its settings are checked in :mod:`hopper_rl.train.inputs`.
-    """
-    table = learning_reward_table(env, agent)
-    if table is None:
-        return None, "reward"
-    width = env.terrain.width
-
-    def postproc(batch: TensorDictBase) -> TensorDictBase:
-        cell = batch.get("cell")
-        state = cell[..., 1] * width + cell[..., 0]
-        batch.set(LEARNING_REWARD_KEY, table[state, batch.get("action")].unsqueeze(-1))
-        return batch
-
-    return postproc, "learning_reward"
-
-
-def weight_duplicates(sample: TensorDictBase, width: int) -> None:
-    """Weight each transition by 1 / (copies of its (cell, action) in the minibatch).
+def duplicate_weights(move: torch.Tensor) -> torch.Tensor:
+    """Duplicate weights for K agents' minibatches: ``move [K, B]`` (each row one agent's moves,
+    ``cell * 4 + action`` on its map) -> weights ``[K, B]``, 1 / (copies of the move in that
+    agent's own minibatch).
 
     With a Q table and a summed loss, k copies of one entry would move it k times as far; these
     weights make every entry move by the mean of its targets, so one learning rate is stable on
-    any map size. They go in through DQNLoss's own sample-weight key (multiplying any PER
-    importance weights)."""
-    cell, action = sample.get("cell"), sample.get("action")
-    key = (cell[..., 1] * width + cell[..., 0]) * 4 + action
-    _, inverse, counts = torch.unique(key, return_inverse=True, return_counts=True)
-    weight = 1.0 / counts[inverse].float()
-    if "priority_weight" in sample.keys():
-        weight = weight * sample.get("priority_weight")
-    sample.set("priority_weight", weight)
-
-
-def duplicate_weights(move: torch.Tensor) -> torch.Tensor:
-    """:func:`weight_duplicates` for K agents' minibatches at once: ``move [K, B]`` (each row one
-    agent's moves, ``cell * 4 + action`` on its map) -> weights ``[K, B]``, 1 / (copies of the move
-    in that agent's own minibatch)."""
+    any map size. The engine multiplies them into any PER importance weights."""
     span = int(move.max()) + 1
     key = move + torch.arange(move.shape[0]).unsqueeze(1) * span  # agent k's moves never meet agent j's
     _, inverse, counts = torch.unique(key, return_inverse=True, return_counts=True)

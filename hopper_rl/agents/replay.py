@@ -19,15 +19,6 @@ from hopper_rl.agents.segment_sampler import SAMPLINGS
 from hopper_rl.errors import HopperError
 
 
-def replay_keys(reward_key: str = "reward", with_cell: bool = False) -> list:
-    """The keys a transition needs for learning: the collector writes ~15 per frame (actor values,
-    trajectory ids, flags of both steps), and storing and sampling all of them cost a third of the
-    replay's time per frame. ``cell`` only for the duplicate weights of a Q table."""
-    keys: list = ["observation", "action", ("next", "observation"), ("next", reward_key),
-                  ("next", "terminated"), ("next", "done")]
-    return keys + ["cell"] if with_cell else keys
-
-
 def make_replay(replay: Any, batch_size: int, seed: int | None = None) -> TensorDictReplayBuffer:
     """The replay memory, built from TorchRL's ``storage``, ``sampler`` and ``replay_buffer`` nodes
     in ``replay.torchrl`` (:mod:`hopper_rl.agents.nodes`); ``batch_size`` is ``agent.batch_size``.
