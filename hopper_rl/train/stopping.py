@@ -45,7 +45,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
 
 from hopper_rl.agents.learning import learning_rewards
 from hopper_rl.env.rules import ACTION_DELTAS, Rewards
@@ -218,13 +217,3 @@ def optimistic_q(height: int, width: int, goal: tuple[int, int], step_reward: fl
     nx, ny = torch.where(inside, nx, xs), torch.where(inside, ny, ys)
     steps = 1 + (nx - goal[0]).abs() + (ny - goal[1]).abs()
     return steps.double() * step_reward + goal_reward
-
-
-def observe(model: TransitionModel, batch: TensorDictBase, reward_key: str, width: int) -> None:
-    """Record a collected batch (the collector's keys: ``cell``, ``action``, and under ``next``
-    ``cell``, ``terminated`` and the learning reward ``reward_key``) in ``model``."""
-    nxt = batch.get("next")
-    here, there = batch.get("cell"), nxt.get("cell")
-    model.observe(here[..., 1] * width + here[..., 0], batch.get("action"), there[..., 1] * width + there[..., 0],
-                  nxt.get(reward_key), nxt.get("terminated"))
-
