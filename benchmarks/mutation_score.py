@@ -42,7 +42,12 @@ SCOPE = [
     ("agents/networks.py", r"^hopper_rl\.agents\.networks\."),
     ("train/metrics.py", r"^hopper_rl\.train\.metrics\."),
     ("train/evaluation.py", r"^hopper_rl\.train\.evaluation\."),
-    ("train/loop.py: learn (the learning step)", r"^hopper_rl\.train\.loop\.x_learn__"),
+    # the one training engine (issue 21)
+    ("train/engine.py", r"^hopper_rl\.train\.engine\."),
+    ("agents/group.py", r"^hopper_rl\.agents\.group\."),
+    ("agents/batched.py", r"^hopper_rl\.agents\.batched\."),
+    ("agents/segment_sampler.py", r"^hopper_rl\.agents\.segment_sampler\."),
+    ("train/stopping.py", r"^hopper_rl\.train\.stopping\."),
 ]
 
 
