@@ -39,14 +39,17 @@ def _module():
     return mod
 
 
-def _value_iteration(levels: np.ndarray, goal: tuple[int, int], gamma: float) -> np.ndarray:
+def _value_iteration(levels: np.ndarray, goal: tuple[int, int], gamma: float, walk: float = 0.0,
+                     roll: float = -0.05, hop: float = -0.1, goal_reward: float = 10.0,
+                     hazard: float = -5.0) -> np.ndarray:
     """Q* of the rules as the paper and hopper_rl/env/rules.py state them, written from scratch:
     actions up (y - 1), down (y + 1), left (x - 1), right (x + 1); a move off the map stays and costs
     a walk (0); a level change of 0 / -1 / +1 is a walk (0) / roll (-0.05) / hop (-0.1); more than
-    one level is a hazard (-5, terminal); entering the goal adds +10 and ends the episode."""
+    one level is a hazard (-5, terminal); entering the goal adds +10 and ends the episode. (The
+    rewards are arguments for a learning reward's Q*, e.g. walk = -step cost.)"""
     h, w = levels.shape
     deltas = [(0, -1), (0, 1), (-1, 0), (1, 0)]
-    cost = {0: 0.0, -1: -0.05, 1: -0.1}
+    cost = {0: walk, -1: roll, 1: hop}
     nxt = np.zeros((h * w, 4), int)
     rew = np.zeros((h * w, 4))
     end = np.zeros((h * w, 4), bool)
@@ -56,18 +59,18 @@ def _value_iteration(levels: np.ndarray, goal: tuple[int, int], gamma: float) ->
             for a, (dx, dy) in enumerate(deltas):
                 nx, ny = x + dx, y + dy
                 if not (0 <= nx < w and 0 <= ny < h):
-                    nxt[s, a] = s
+                    nxt[s, a], rew[s, a] = s, walk
                     continue
                 d = int(levels[ny, nx] - levels[y, x])
                 nxt[s, a] = ny * w + nx
                 if abs(d) > 1:
-                    rew[s, a], end[s, a] = -5.0, True
+                    rew[s, a], end[s, a] = hazard, True
                 else:
-                    rew[s, a] = cost[d] + (10.0 if (nx, ny) == goal else 0.0)
+                    rew[s, a] = cost[d] + (goal_reward if (nx, ny) == goal else 0.0)
                     end[s, a] = (nx, ny) == goal
     v = np.zeros(h * w)
     g = goal[1] * w + goal[0]
-    for _ in range(10_000):
+    for _ in range(100_000):  # γ = 1: wandering values sink by the step cost per sweep
         q = rew + np.where(end, 0.0, gamma) * v[nxt]
         new = q.max(axis=1)
         new[g] = 0.0
@@ -127,3 +130,47 @@ def test_per_network_adam_is_torch_adam():
     for k in range(2):
         for t, r in zip(stacked, alone[k], strict=True):
             torch.testing.assert_close(t[k].detach(), r.detach(), rtol=0, atol=1e-6)
+
+
+def test_a_learning_objective_fits_its_own_q_star_and_is_scored_on_the_env_energy():
+    """The §4 options: Q* of what the agent learns (γ = 1, a learning reward: minus the energy, a step
+    cost, its own goal and hazard) against the test's value iteration, scored on env.reward's energy;
+    ``smallest`` stops at the first arch whose best fit is min-energy optimal; the report's table."""
+    torch.set_num_threads(1)
+    mod = _module()
+    terrain = Terrain(LEVELS, START, GOAL, name="tiny")
+    env = HopperEnv(terrain, observation="vertices")
+    agent = compose_cfg().agent
+    # a step cost of 0.02 (g1's is 0.001): walking decisions clear enough for a small net on this map
+    learning = Rewards(walk=-0.02, roll=-0.07, hop=-0.12, goal=10.0, hazard=-5.0)
+    p = mod.make_problem("tiny", terrain, Rewards(), 1.0, "blocked", env, agent, learning)
+    want = _value_iteration(LEVELS, GOAL, 1.0, walk=-0.02, roll=-0.07, hop=-0.12)
+    np.testing.assert_allclose(p.q_star, want, rtol=0, atol=1e-9)
+    assert p.model.rewards == Rewards()  # energies stay the environment's
+    exact = mod.score(p, p.q_star)
+    assert exact["reaches_goal"] and exact["min_energy_optimal"] and exact["discounted_gap"] is None
+    assert exact["energy"] == p.min_energy.energy
+    # 2 x 15 does not get it (its best fit's greedy path misses), 2 x 30 does; 3 x 30 is then not fitted
+    r = mod.run_map(p, ["2x15", "2x30", "3x30"], [0, 1], [1e-2], 3000, 500, smallest=True)
+    assert list(r["archs"]) == ["2x15", "2x30"]
+    assert not mod.solved(r["archs"]["2x15"]) and mod.solved(r["archs"]["2x30"])
+    assert r["archs"]["2x30"]["any_min_energy_optimal"] == 2
+    r["observation"], r["objective"] = "vertices", "g1"
+    meta = {"command": "c", "wall_s": 1.0, "cpu_s": 1.0, "restarts": 2, "lrs": [1e-2], "steps": 3000,
+            "archs": ["2x15", "2x30", "3x30"], "smallest": True, "long_steps": 0}
+    for a in r["archs"].values():
+        a.pop("_q_best")
+    md = mod.markdown([r], meta)
+    assert "| tiny | `g1` | yes | **2x30** (MSE" in md and "2x30 on `vertices`" in md, md
+
+
+def test_load_problem_sets_the_observation_and_the_objective():
+    """``load_problem`` composes the objective's overrides and env.observation: a relative (2-number)
+    input, γ = 1 on the learning reward, whose exact Q* flies the min-energy route of the discrete map."""
+    mod = _module()
+    p = mod.load_problem("discrete", "relative", "g1")
+    assert p.env.observations.shape[1] == 2 and p.gamma == 1.0 and p.observation == "relative"
+    assert p.learning is not None and p.learning.goal == 10.0 and abs(p.learning.hop + 0.101) < 1e-12
+    assert p.model.rewards.hop == -0.1 and p.name == "discrete · relative · g1"
+    assert mod.score(p, p.q_star)["min_energy_optimal"]
+    assert mod.load_problem("discrete").name == "discrete"  # the committed run's names are unchanged

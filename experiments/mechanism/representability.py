@@ -15,8 +15,13 @@ the action gaps of Q* along the optimal routes and sets the best fit's errors ag
     python experiments/mechanism/representability.py [--maps discrete terrainA terrainB]
         [--restarts 10] [--steps 8000] [--patience 1000] [--lrs 1e-2 3e-3 1e-3]
         [--archs 2x15 2x30 3x15 2x15-plain] [--long-steps 50000]
+        [--observations vertices rectangle relative] [--objectives paper g1 g0.99-goal1 g0.99]
+        [--smallest] [--no-figures] [--json NAME] [--md PATH]
 
-(the defaults are the committed run: see README.md for its cost and why 8000 steps)
+(the defaults are the committed run: see README.md for its cost and why 8000 steps). The other
+position-only observations and the objectives a repaired agent would learn (issue 22 §4: γ and
+``agent.learning_reward``, :data:`OBJECTIVES`) are fitted the same way; wider nets are just
+``--archs 2x64 2x128 2x256``. ``--smallest`` stops each map at its first solved arch.
 
 Writes ``results/representability.json``, ``representability.md`` and the figures in ``results/``.
 """
@@ -42,6 +47,7 @@ from torchrl.modules import MLP
 from torchrl.modules.models import DuelingMlpDQNet
 
 from hopper_rl.agents import make_qnet
+from hopper_rl.agents.learning import learning_rewards
 from hopper_rl.agents.networks import PaperDuelingMlpDQNet, count_height_levels
 from hopper_rl.config import CONFIG_DIR
 from hopper_rl.env import make_env, make_rewards
@@ -75,6 +81,13 @@ class Problem:
     rows: np.ndarray  # the cells fitted: every cell but the goal
     reachable: np.ndarray  # of ``rows``: reachable from the start by feasible moves
     agent: DictConfig = field(repr=False)
+    # the rewards Q* is computed from when the agent learns from its own (agent.learning_reward);
+    # None: the environment's. ``model`` keeps the environment's rewards either way, since energies
+    # and the min-energy optimum are always the scored env.reward's
+    learning: Rewards | None = None
+    map: str = ""  # the +exp name, the observation and the objective, apart (``name`` joins them)
+    observation: str = "vertices"
+    objective: str = "paper"
 
     @property
     def q_star(self) -> np.ndarray:
@@ -88,25 +101,53 @@ class Problem:
 
 
 def make_problem(name: str, terrain: Terrain, rewards: Rewards, gamma: float, off_map: str,
-                 env: HopperEnv, agent: DictConfig) -> Problem:
-    """The oracle's exact solution of the discounted MDP ``env`` flies (value iteration to 1e-12)."""
+                 env: HopperEnv, agent: DictConfig, learning: Rewards | None = None) -> Problem:
+    """The oracle's exact solution of the discounted MDP the agent learns (value iteration to 1e-12):
+    on ``learning`` (its learning reward) if given, else on the environment's ``rewards``."""
     model = build_model(terrain, rewards, off_map)
-    disc = value_iteration(model, gamma)
+    target = model if learning is None else build_model(terrain, learning, off_map)
+    disc = value_iteration(target, gamma)
     goal = terrain.index(terrain.goal)
     rows = np.array([s for s in range(terrain.levels.size) if s != goal])
     reach = reachable_states(model)
     return Problem(name, terrain, env, model, gamma, disc, min_energy_path(model), rows,
-                   np.array([s in reach for s in rows]), agent)
+                   np.array([s in reach for s in rows]), agent, learning, name)
 
 
-def load_problem(exp: str) -> Problem:
-    """``+exp=NAME`` composed as the entry points compose it, built with the repo's factories."""
+# The objectives a repaired agent could learn (issue 22 §4), as the Hydra overrides that set them:
+# what the agent learns from (agent.learning_reward, γ), never env.reward. Both have the min-energy
+# route as their exact optimum on all seven experiments (checked with the oracle); the pilot in
+# experiments/repaired/ trains the same two.
+OBJECTIVES: dict[str, list[str]] = {
+    "paper": [],  # the config's: γ 0.9 on the environment's reward
+    # γ = 1 on minus the energy, a 0.001 step cost (wandering is worse than any route), goal 10:
+    # Q* = 10 - cost to go, so its action gaps do not shrink with the distance to the goal
+    "g1": ["agent.gamma=1.0", "agent.learning_reward={move_scale:1.0,step_cost:0.001,goal:10.0,hazard:-5.0}"],
+    # γ = 0.99 with a goal of 1: small enough that no saved step pays for a roll on these maps
+    "g0.99-goal1": ["agent.gamma=0.99",
+                    "agent.learning_reward={move_scale:1.0,step_cost:0.0,goal:1.0,hazard:-5.0}"],
+    "g0.99": ["agent.gamma=0.99"],  # γ alone, the environment's reward (not min-energy on A and B)
+}
+
+
+def load_problem(exp: str, observation: str | None = None, objective: str = "paper") -> Problem:
+    """``+exp=NAME`` composed as the entry points compose it, built with the repo's factories;
+    ``observation`` sets env.observation, ``objective`` one of :data:`OBJECTIVES`."""
+    overrides = [f"+exp={exp}", "progress=false", "record.mode=off", *OBJECTIVES[objective]]
+    if observation is not None:
+        overrides.append(f"env.observation={observation}")
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"+exp={exp}", "progress=false", "record.mode=off"])
+        cfg = compose(config_name="config", overrides=overrides)
     terrain = make_terrain(cfg.terrain)
     env = make_env(cfg.env, terrain, seed=0)
-    return make_problem(exp, terrain, make_rewards(cfg.env.reward), float(cfg.agent.gamma), str(cfg.env.off_map),
-                        env, cfg.agent)
+    rewards = make_rewards(cfg.env.reward)
+    obs = str(cfg.env.observation)
+    # the default run keeps its rows' names (the map alone); a variant's name says which it is
+    name = exp if (observation is None and objective == "paper") else f"{exp} · {obs} · {objective}"
+    p = make_problem(name, terrain, rewards, float(cfg.agent.gamma), str(cfg.env.off_map), env, cfg.agent,
+                     learning_rewards(rewards, cfg.agent))
+    p.map, p.observation, p.objective = exp, obs, objective
+    return p
 
 
 def agent_variant(agent: DictConfig, arch: str) -> DictConfig:
@@ -380,7 +421,8 @@ def score(problem: Problem, q: np.ndarray) -> dict[str, Any]:
     }
     me = problem.min_energy
     out["min_energy_optimal"] = bool(roll.reached and me is not None and abs(roll.energy - me.energy) < 1e-9)
-    out["discounted_gap"] = problem.discounted.value - roll.episode_return
+    # the rollout's return is the environment's reward's; Q*'s is the learning reward's when set
+    out["discounted_gap"] = None if problem.learning else problem.discounted.value - roll.episode_return
     out["routes"] = {}
     for which, path in (("discounted", problem.discounted.path), ("min_energy", me and me.path)):
         if path is None:
@@ -425,20 +467,30 @@ def summarise(problem: Problem, f: Fit, seconds: float) -> dict[str, Any]:
         "best": {"seed": f.seeds[best], "lr": f.lrs[best], "steps": int(f.steps[best]),
                  "mse_at_80pct": float(f.curves[best, int((f.curves.shape[1] - 1) * 0.8)]), **scores[best]},
         "any_reaches_goal": sum(sc["reaches_goal"] for sc in scores),
+        "any_min_energy_optimal": sum(sc["min_energy_optimal"] for sc in scores),
         "curve_best": f.curves[best].tolist(),
         "curve_every": f.curve_every,
         "_q_best": f.q[best],  # for the figures; not written to the JSON
     }
 
 
+def solved(arch: dict[str, Any]) -> bool:
+    """An architecture's best (lowest-MSE) fit flies a greedy path that reaches the goal at the
+    minimum energy."""
+    return bool(arch["best"]["reaches_goal"] and arch["best"]["min_energy_optimal"])
+
+
 def run_map(problem: Problem, archs: list[str], seeds: list[int], lrs: list[float], steps: int,
-            patience: int, long_steps: int = 0) -> dict[str, Any]:
+            patience: int, long_steps: int = 0, smallest: bool = False) -> dict[str, Any]:
     """The oracle's numbers and gap tables for one map, every architecture's grid of fits, and
-    (``long_steps``) the first architecture's best seed per lr fitted again for ``long_steps``."""
+    (``long_steps``) the first architecture's best seed per lr fitted again for ``long_steps``.
+    ``smallest``: ``archs`` run in the order given and stop after the first one :func:`solved`
+    (the larger ones are not needed to say which is the smallest, and cost the most)."""
     model, me, disc = problem.model, problem.min_energy, problem.discounted
     start = problem.terrain.index(problem.terrain.start)
     result: dict[str, Any] = {
-        "map": problem.name, "gamma": problem.gamma, "cells_fitted": len(problem.rows),
+        "map": problem.name, "exp": problem.map or problem.name, "observation": problem.observation,
+        "objective": problem.objective, "gamma": problem.gamma, "cells_fitted": len(problem.rows),
         "cells_reachable": int(problem.reachable.sum()),
         "q_star_start": problem.q_star[start].tolist(),
         "v_star_start": disc.value,
@@ -457,6 +509,8 @@ def run_map(problem: Problem, archs: list[str], seeds: list[int], lrs: list[floa
         print(f"{problem.name:9s} {arch:10s} best mse {b['mse']:.3g} max err {b['max_abs_error']:.3g} "
               f"agree {b['agree_all']:.3f} reaches {b['reaches_goal']} "
               f"({a['any_reaches_goal']}/{len(a['restarts'])} fits) {a['seconds']} s", flush=True)
+        if smallest and solved(a):
+            break
     if long_steps:
         arch = archs[0]
         rs = result["archs"][arch]["restarts"]
@@ -492,7 +546,8 @@ def markdown(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
     lrs = ", ".join(f"{v:g}" for v in meta["lrs"])
     lines = [
         "# Can the paper's network represent Q*? (issue 22 §1)", "",
-        f"Generated by `{meta['command']}` ({meta['wall_s']:.0f} s wall, {meta['cpu_s']:.0f} s CPU). "
+        f"Generated by `{meta['command']}` ({meta['wall_s']:.0f} s wall, {meta['cpu_s']:.0f} s CPU"
+        f"{'; cut short: the problems finished so far' if meta.get('partial') else ''}). "
         f"Each row: the lowest-MSE fit of {meta['restarts']} seeds x {len(meta['lrs'])} lrs ({lrs}), at most "
         f"{meta['steps']} full-batch Adam steps each. MSE over the 4 actions of every cell but the goal. "
         "Agreement: the fit's greedy action is one of Q*'s optimal actions (ties within 1e-9), on all cells / "
@@ -500,6 +555,8 @@ def markdown(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
         "| map | net | params | MSE (median of all fits) | max \\|Q−Q*\\| | agree (all / reachable / route) "
         "| greedy reaches goal | its energy | min-energy (optimum) | disc.-opt. path's energy | fits reaching goal |",
         "|---|---|---|---|---|---|---|---|---|---|---|"]
+    if any(r.get("observation", "vertices") != "vertices" or r.get("objective", "paper") != "paper" for r in results):
+        lines[4:4] = [*smallest_section(results, meta), "## Every problem's best fit", ""]
     for r in results:
         me = r["min_energy"]["energy"] if r["min_energy"] else None
         dp = r["discounted_path"]["energy"] if r["discounted_path"] else None
@@ -573,6 +630,61 @@ def markdown(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                 lines.append(head + f"{fw['to_goal']} | {_g(fw['gap'])} | {fw['error_max']:.2e} | "
                              f"{fw['fit_margin']:.2e} | {fw['v_star']:.4f} | {b['max_abs_error']:.3f} |")
     return "\n".join(lines) + "\n"
+
+
+def smallest_section(results: list[dict[str, Any]], meta: dict[str, Any]) -> list[str]:
+    """The widths and observations against the objectives: per map and objective, the smallest
+    network (fewest parameters) whose best fit flies a min-energy greedy path to the goal."""
+    objectives = list(dict.fromkeys(r["objective"] for r in results))
+    observations = list(dict.fromkeys(r["observation"] for r in results))
+    tried = ", ".join(meta["archs"])
+    lines = ["## The smallest network whose best fit reaches the goal at the minimum energy", "",
+             "Objectives (Hydra overrides on top of `+exp=MAP`; Q* is the exact optimum of what the agent learns, "
+             "energies are always env.reward's):", ""]
+    lines += [f"- `{o}`: {' '.join(f'`{v}`' for v in OBJECTIVES[o]) or 'the config (γ 0.9, env.reward)'}"
+              for o in objectives]
+    lines += ["", f"Archs tried in the order {tried}" + (" (`--smallest`: a map's larger archs are skipped once one "
+              "is solved)" if meta.get("smallest") else "") + ". Cell: the smallest solved arch, its best fit's MSE "
+              "and how many of its fits were min-energy optimal; `none` if no arch tried was. `opt. of Q*`: "
+              "whether the exact Q*'s own greedy path is min-energy optimal (an upper bound on any fit).", "",
+              "| map | objective | opt. of Q* | " + " | ".join(f"`{o}`" for o in observations)
+              + " | smallest overall |",
+              "|---|---|---|" + "---|" * len(observations) + "---|"]
+    by = {(r["exp"], r["objective"], r["observation"]): r for r in results}
+    for exp in dict.fromkeys(r["exp"] for r in results):
+        for obj in objectives:
+            cells, best = [], None
+            q_opt = None
+            for obs in observations:
+                r = by.get((exp, obj, obs))
+                if r is None:
+                    cells.append("—")
+                    continue
+                dp, me = r["discounted_path"], r["min_energy"]
+                q_opt = bool(dp and me and abs(dp["energy"] - me["energy"]) < 1e-9)
+                won = [(name, a) for name, a in r["archs"].items() if solved(a)]
+                if not won:
+                    cells.append(f"none ({', '.join(r['archs'])})")
+                    continue
+                name, a = won[0]
+                cells.append(f"**{name}** (MSE {a['best']['mse']:.3g}, {a['any_min_energy_optimal']}/"
+                             f"{len(a['restarts'])})")
+                if best is None or a["params"] < best[2]:
+                    best = (name, obs, a["params"])
+            overall = "none" if best is None else f"{best[0]} on `{best[1]}` ({best[2]} parameters)"
+            lines.append(f"| {exp} | `{obj}` | {'—' if q_opt is None else _yn(q_opt)} | {' | '.join(cells)} "
+                         f"| {overall} |")
+    lines += ["", "Every fit of these variants (best = lowest MSE; `opt.`: min-energy optimal):", "",
+              "| map | objective | observation | arch | params | best MSE (median) | best reaches / opt. "
+              "| fits reaching / opt. | seconds |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for name, a in r["archs"].items():
+            b = a["best"]
+            lines.append(f"| {r['exp']} | `{r['objective']}` | `{r['observation']}` | {name} | {a['params']} | "
+                         f"{b['mse']:.3g} ({np.median([x['mse'] for x in a['restarts']]):.3g}) | "
+                         f"{_yn(b['reaches_goal'])} / {_yn(b['min_energy_optimal'])} | {a['any_reaches_goal']} / "
+                         f"{a['any_min_energy_optimal']} of {len(a['restarts'])} | {a['seconds']:.0f} |")
+    return lines + [""]
 
 
 def figures(results: list[dict[str, Any]], problems: dict[str, Problem], out: Path, arch: str) -> list[str]:
@@ -679,35 +791,68 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--patience", type=int, default=1000, help="steps without a 0.1 %% gain before lr / 10")
     ap.add_argument("--long-steps", type=int, default=50000,
                     help="refit the first arch's best seed per lr for this many steps (0: no)")
+    ap.add_argument("--observations", nargs="+", default=None,
+                    help="env.observation values to fit on (position-only: vertices rectangle relative); "
+                         "default: the config's")
+    ap.add_argument("--objectives", nargs="+", default=["paper"], choices=sorted(OBJECTIVES),
+                    help="what Q* is the optimum of (OBJECTIVES: γ and agent.learning_reward)")
+    ap.add_argument("--smallest", action="store_true",
+                    help="per map, stop at the first arch (in --archs order) whose best fit is min-energy optimal")
+    ap.add_argument("--no-figures", action="store_true", help="skip the figures (one panel per problem)")
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--json", default="representability.json", help="file name under --out")
     ap.add_argument("--md", type=Path, default=HERE / "representability.md")
     ap.add_argument("--command", default=None, help="the command line to print in the report")
+    ap.add_argument("--merge", nargs="+", type=Path, default=None,
+                    help="no fitting: write --md from these JSON files of runs made side by side")
     args = ap.parse_args(argv)
+    if args.merge:
+        merge(args.merge, args.md)
+        return
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
     t0, c0 = time.perf_counter(), time.process_time()
     seeds = list(range(args.restarts))
-    results, problems = [], {}
-    for name in args.maps:
-        p = load_problem(name)
-        problems[name] = p
-        r = run_map(p, args.archs, seeds, args.lrs, args.steps, args.patience, args.long_steps)
-        results.append(r)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     command = args.command or " ".join(["python experiments/mechanism/representability.py",
                                         *(sys.argv[1:] if argv is None else argv)])
-    meta = {"command": command, "wall_s": wall, "cpu_s": cpu, "restarts": args.restarts, "lrs": args.lrs,
+    meta = {"command": command, "restarts": args.restarts, "lrs": args.lrs,
             "steps": args.steps, "patience": args.patience, "long_steps": args.long_steps, "archs": args.archs,
-            "torch": torch.__version__}
-    plot_arch = args.archs[0]
-    names = figures(results, problems, args.out, plot_arch)
-    for r in results:
-        for a in r["archs"].values():
-            a.pop("_q_best", None)
-    (args.out / "representability.json").write_text(json.dumps({"meta": meta, "maps": results}, indent=1))
-    args.md.write_text(markdown(results, meta))
-    print(f"wrote {args.out / 'representability.json'}, {args.md}, {', '.join(names)}: "
-          f"{wall:.0f} s wall, {cpu:.0f} s CPU")
+            "torch": torch.__version__, "observations": args.observations, "objectives": args.objectives,
+            "smallest": args.smallest}
+    results, problems = [], {}
+    for name in args.maps:
+        for obs in args.observations or [None]:
+            for objective in args.objectives:
+                p = load_problem(name, obs, objective)
+                problems[p.name] = p
+                results.append(run_map(p, args.archs, seeds, args.lrs, args.steps, args.patience, args.long_steps,
+                                       args.smallest))
+                # after every problem, so that a run cut short (a busy machine) still leaves its tables
+                meta.update(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0, partial=True)
+                write(results, meta, args.out / args.json, args.md)
+    meta.update(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0, partial=False)
+    names = [] if args.no_figures else figures(results, problems, args.out, args.archs[0])
+    write(results, meta, args.out / args.json, args.md)
+    print(f"wrote {args.out / args.json}, {args.md}, {', '.join(names)}: "
+          f"{meta['wall_s']:.0f} s wall, {meta['cpu_s']:.0f} s CPU")
+
+
+def write(results: list[dict[str, Any]], meta: dict[str, Any], json_path: Path, md: Path) -> None:
+    """The JSON (without the figures' Q tables) and the markdown report."""
+    plain = [{**r, "archs": {k: {f: v for f, v in a.items() if f != "_q_best"} for k, a in r["archs"].items()}}
+             for r in results]
+    json_path.write_text(json.dumps({"meta": meta, "maps": plain}, indent=1))
+    md.write_text(markdown(plain, meta))
+
+
+def merge(paths: list[Path], md: Path) -> None:
+    """One report from runs made side by side (e.g. one process per map): their problems in the
+    order given; wall time the longest run's, CPU time the sum, the commands all listed."""
+    runs = [json.loads(p.read_text()) for p in paths]
+    meta = {**runs[0]["meta"], "command": "`; `".join(r["meta"]["command"] for r in runs),
+            "wall_s": max(r["meta"]["wall_s"] for r in runs), "cpu_s": sum(r["meta"]["cpu_s"] for r in runs),
+            "partial": any(r["meta"].get("partial") for r in runs)}
+    md.write_text(markdown([m for r in runs for m in r["maps"]], meta))
 
 
 if __name__ == "__main__":
