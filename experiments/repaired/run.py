@@ -2,7 +2,7 @@
 200 000 frames, one Hydra command per candidate (candidates differ in more than one key, and
 Hydra's multirun would cross them).
 
-    nice -n 15 python experiments/repaired/run.py CANDIDATE [CANDIDATE ...] [--root multirun/repaired]
+    nice -n 15 python experiments/repaired/run.py CANDIDATE [CANDIDATE ...] [--root multirun/repaired] [--resume]
 
 Each command and its wall time are appended to ``ROOT/commands.jsonl``; ``score.py ROOT`` reads the
 runs' ``summary.json``. Only existing config keys: the agent's learning reward, γ and width; never
@@ -40,18 +40,21 @@ BASE = ["+exp=discrete,terrainB", "seed=range(3)", "hydra/launcher=vectorized", 
         "progress=false"]
 
 
-def command(name: str, root: Path) -> list[str]:
-    return [sys.executable, "-m", "hopper_rl.run", "-m", *BASE, *CANDIDATES[name], f"hydra.sweep.dir={root / name}"]
+def command(name: str, root: Path, resume: bool = False) -> list[str]:
+    # resume=true: a group stopped by SIGTERM (a resumable checkpoint per job) goes on from its frame
+    return [sys.executable, "-m", "hopper_rl.run", "-m", *BASE, *CANDIDATES[name], f"hydra.sweep.dir={root / name}",
+            *(["resume=true"] if resume else [])]
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("candidates", nargs="+", choices=sorted(CANDIDATES))
     ap.add_argument("--root", type=Path, default=Path("multirun/repaired"))
+    ap.add_argument("--resume", action="store_true", help="continue the candidates' stopped groups")
     args = ap.parse_args(argv)
     args.root.mkdir(parents=True, exist_ok=True)
     for name in args.candidates:
-        cmd = command(name, args.root)
+        cmd = command(name, args.root, args.resume)
         t0 = time.time()
         rc = subprocess.call(cmd)
         with open(args.root / "commands.jsonl", "a") as f:
