@@ -29,6 +29,18 @@ def _last_eval(run: Path) -> dict | None:
     return rows[-1] if rows else None
 
 
+def _episodes(run: Path) -> tuple[int | None, float | None]:
+    """The first training success's frame and the last episode's mean TD target per step (its
+    accumulated ``qtarget`` over its steps: beside the objective's largest value, whether Q blew up)."""
+    path = run / "episodes.csv"
+    if not path.exists():
+        return None, None
+    rows = list(csv.DictReader(path.open()))
+    first = next((int(r["frames"]) for r in rows if r["success"] == "1"), None)
+    last = rows[-1] if rows else None
+    return first, None if last is None else float(last["qtarget"]) / max(1, int(last["steps"]))
+
+
 def score(root: Path) -> list[dict]:
     """One row per candidate and map: seeds, how many finished, greedy reached / optimal, frames."""
     rows = []
@@ -38,8 +50,15 @@ def score(root: Path) -> list[dict]:
             runs.setdefault(_map(run), []).append(run)
         for exp, group in runs.items():
             row = {"candidate": cand.name, "map": exp, "seeds": len(group), "finished": 0, "reached": 0,
-                   "optimal": 0, "first_success": [], "frames": [], "wall_s": []}
+                   "optimal": 0, "first_success": [], "frames": [], "wall_s": [], "evals_reached": 0,
+                   "evals": 0, "td_per_step": []}
             for run in group:
+                first, td = _episodes(run)
+                row["td_per_step"].append(td)
+                if (run / "evals.csv").exists():
+                    evs = list(csv.DictReader((run / "evals.csv").open()))
+                    row["evals"] += len(evs)
+                    row["evals_reached"] += sum(e["reached"] == "1" for e in evs)
                 s = run / "summary.json"
                 if s.exists():
                     sm = json.loads(s.read_text())
@@ -57,13 +76,15 @@ def score(root: Path) -> list[dict]:
                     gap = ev["energy_gap"]
                     row["optimal"] += ev["reached"] == "1" and gap != "" and abs(float(gap)) < 1e-9
                     row["frames"].append(int(ev["frames"]))
+                    row["first_success"].append(first)
             rows.append(row)
     return rows
 
 
 def markdown(rows: list[dict]) -> str:
     lines = ["| candidate | map | greedy reaches goal | min-energy optimal | frames (per seed) | first success "
-             "(frame, per seed) | source |", "|---|---|---|---|---|---|---|"]
+             "(frame, per seed) | greedy evaluations reaching the goal (all seeds) | last episode's TD target "
+             "per step (per seed) | source |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         n = r["seeds"]
         fs = ", ".join("—" if f is None else f"{f:,}" for f in r["first_success"]) or "—"
@@ -71,7 +92,8 @@ def markdown(rows: list[dict]) -> str:
         src = ("summary.json" if r["finished"] == n else
                f"evals.csv, last greedy evaluation ({r['finished']}/{n} finished)")
         lines.append(f"| {r['candidate']} | {r['map']} | {r['reached']}/{n} | {r['optimal']}/{n} | "
-                     f"{', '.join(f'{f:,}' for f in frames) or '—'} | {fs} | {src} |")
+                     f"{', '.join(f'{f:,}' for f in frames) or '—'} | {fs} | {r['evals_reached']}/{r['evals']} | "
+                     f"{', '.join('—' if t is None else f'{t:.3g}' for t in r['td_per_step'])} | {src} |")
     return "\n".join(lines) + "\n"
 
 
