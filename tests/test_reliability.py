@@ -143,13 +143,13 @@ SETTING_CASES = {  # override (on TINY) -> expected message
     "env.off_map=wrap": "env.off_map must be one of", "env.observation=pixels": "env.observation must be one of",
     "env.reward.hop=0.5": "env.reward.hop must be <= 0", "eval.every_frames=0": "eval.every_frames must be > 0",
     "checkpoint.every_frames=-1": "checkpoint.every_frames must be >= 0", "record.mode=loud": "record.mode",
-    "resume=maybe": "resume must be true or false",
 }
 HYDRA_CASES = {  # refused while composing (the typed schemas, hopper_rl/schema.py): Hydra's message on one line, exit 2
     "agent=nope": "agent=nope: no such option", "replay=nope": "replay=nope: no such option",
     "nope=1": "Could not override 'nope'", "agent.nope=1": "Could not override 'agent.nope'",
     "agent.lr=abc": "agent.lr=abc: Value 'abc' of type 'str' could not be converted to Float",
     "collector.total_frames=2.5": "Value '2.5' of type 'float' could not be converted to Integer",
+    "resume=maybe": "resume=maybe: Value 'maybe' is not a valid bool",  # a top-level key, typed by RunConfig
 }
 
 
