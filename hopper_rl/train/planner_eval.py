@@ -7,7 +7,6 @@ true rules), and the reference is :func:`~hopper_rl.oracle.min_energy_path` on t
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -135,9 +134,9 @@ def evaluate_command(checkpoint: Path, run_overrides: list[str]) -> str:
     import sys
 
     from hopper_rl.evaluate import PRETRAINED
+    from hopper_rl.train.report import shown_path
 
-    python = Path(sys.executable)
-    shown = os.path.relpath(python) if python.resolve().is_relative_to(Path.cwd()) else str(python)
+    shown = shown_path(Path(sys.executable))
     named = "pretrained" if Path(checkpoint).resolve() == PRETRAINED.resolve() else str(checkpoint)
     keep = [o for o in run_overrides if o.lstrip("+~").split("=")[0].split(".")[0] in MAP_KEYS]
     return shlex.join([shown, "-m", "hopper_rl.evaluate", f"checkpoint={named}", *keep])

@@ -49,7 +49,7 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
-def _shown(path: Path) -> str:
+def shown_path(path: Path) -> str:
     """``path`` relative to the working directory when it lies below it (shorter commands)."""
     import os
 
@@ -71,7 +71,7 @@ def format_planner_lines(rows: list[dict], checkpoint: Path) -> list[str]:
     """The end screen's lines for a planner scored on the sweep's maps
     (:func:`hopper_rl.train.planner_eval.sweep_maps`): per map, its greedy path's energy and steps
     beside the oracle's optimum and the verdict, as measured, and the command that prints the same."""
-    lines = [f"  beside it : this repo's pre-trained planner ({_shown(checkpoint)}), zero-shot on the jobs' map(s) "
+    lines = [f"  beside it : this repo's pre-trained planner ({shown_path(checkpoint)}), zero-shot on the jobs' map(s) "
              "and rewards (the paper's maps were kept out of its training)"]
     for r in rows:
         if "more_maps" in r:
@@ -121,7 +121,7 @@ def format_sweep_summary(job_dirs: list[Path], sweep_dir: Path, planner: list[st
                f"interrupted at frame {interrupted['frames']} (resume=true continues it)" if interrupted else
                "no summary.json (crashed, killed or still running)")
         rows.append(f"  {d.name:>4}  {'':>4}  {'':>8}  {'':>14}  {why}")
-    lines = [f"hopper_rl sweep: {len(job_dirs)} job(s) in {_shown(sweep_dir)}"]
+    lines = [f"hopper_rl sweep: {len(job_dirs)} job(s) in {shown_path(sweep_dir)}"]
     if done:
         what = sorted({f"{s['agent']} / {s['replay']} replay on {s['terrain']}" for s in done})
         lines.append("  trained   : " + "; ".join(what))
@@ -150,8 +150,8 @@ def format_sweep_summary(job_dirs: list[Path], sweep_dir: Path, planner: list[st
                          f"frame {min(paper)}, {min(paper) / budget:.1f}x this budget "
                          f"(more: collector.total_frames=200000)")
     lines += planner or []
-    py = _shown(Path(sys.executable))
-    lines.append(f"  recordings: {_shown(sweep_dir)}/<job>/recording.rrd, one per job")
-    lines.append(f"  all jobs in one view: {py} -m analysis.view {_shown(sweep_dir)}   "
-                 f"(writes {_shown(sweep_dir)}/sweep.rrd and prints the command that opens it)")
+    py = shown_path(Path(sys.executable))
+    lines.append(f"  recordings: {shown_path(sweep_dir)}/<job>/recording.rrd, one per job")
+    lines.append(f"  all jobs in one view: {py} -m analysis.view {shown_path(sweep_dir)}   "
+                 f"(writes {shown_path(sweep_dir)}/sweep.rrd and prints the command that opens it)")
     return "\n".join(lines)
