@@ -28,7 +28,7 @@ CONF = ROOT / "conf"
 
 # Repository folders (and files) served under their own paths; only these kinds of files.
 INCLUDED = ["experiments", "benchmarks/results", "checkpoints/README.md", "analysis/README.md"]
-SUFFIXES = {".md", ".png", ".csv", ".json", ".jsonl", ".txt", ".py", ".log"}
+SUFFIXES = {".md", ".png", ".csv", ".json", ".jsonl", ".txt", ".py", ".log", ".sh"}
 # Links from the included pages to repository files that are not served: where they go instead.
 REDIRECTS = {"README.md": "index.md"}
 
