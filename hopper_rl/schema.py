@@ -365,6 +365,7 @@ class DQNAgent(TabularAgent):  # agent=dqn | double | dueling | double_dueling
     eps_anneal_per: str = MISSING
     weight_init: str = MISSING  # torch | tutorial (the DQN tutorial's N(0, 0.3) weights, 0.1 biases)
     terminal_mask: bool = MISSING  # false: no (1 - done) in the TD target (Eqs. 10-13 as printed)
+    prefill_frames: int = MISSING  # random-action transitions stored before frame 0 (§4.1.2's pre-training)
 
 
 def check_agent(cfg: DictConfig) -> None:
@@ -377,6 +378,8 @@ def check_agent(cfg: DictConfig) -> None:
     _require(_integer(cfg, "agent.learning_starts") >= 0, "agent.learning_starts must be >= 0")
     _require(_get(cfg, "agent.learn_every") is None or _integer(cfg, "agent.learn_every") >= 1,
              f"agent.learn_every must be >= 1, got {_get(cfg, 'agent.learn_every')}")
+    _require(_get(cfg, "agent.prefill_frames") is None or _integer(cfg, "agent.prefill_frames") >= 0,
+             f"agent.prefill_frames must be >= 0, got {_get(cfg, 'agent.prefill_frames')}")
     _one_of(cfg, "agent.eps_anneal_per", EPS_ANNEAL_PER, optional=True)
     _require(_integer(cfg, "agent.target_update_interval") >= 1, "agent.target_update_interval must be >= 1")
     _require(0 < gamma <= 1, f"agent.gamma must be in (0, 1], got {gamma}")

@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # Keys added after the snapshot (issue 22 §2: the DQN tutorial's readings), at the values that keep
 # every earlier config's behaviour: a name typed before composes to its old config plus these.
-ADDED_DQN = {"weight_init": "torch", "terminal_mask": True}
+ADDED_DQN = {"weight_init": "torch", "terminal_mask": True, "prefill_frames": 0}
 ADDED_PER = {"priority_clip": None, "beta_increment": None, "new_priority": "seen"}
 
 

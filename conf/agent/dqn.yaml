@@ -28,6 +28,7 @@ eps_end: 0.1              # ... to this ...
 eps_anneal_steps: 3600    # ... over this many learning steps (0.9 / 0.00025, §4.2.1)
 target_update_interval: 300   # copy the evaluation net into the target net every N learning steps
 learning_starts: 200      # frames collected before the first learning step
+prefill_frames: 0         # before frame 0: this many uniform-random moves stored in the memory, not counted as frames (§4.1.2: "up to 200 000 states are explored initially during pre-training")
 learn_every: 1            # learning steps only on every n-th frame after learning_starts (the DQN tutorial: 5)
 eps_anneal_per: update    # update: ε steps once per learning step (eps_anneal_steps counts updates) | frame: once per frame after learning_starts
 updates_per_batch: 1      # learning steps per collected batch (batch = env.num_envs frames)

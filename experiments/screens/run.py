@@ -48,8 +48,8 @@ TUTORIAL_PER = ["replay.priority_clip=1.0", "replay.eps=0.01", "replay.beta_incr
 # Table 1: rolling and hopping cost a reward in (0, -0.1]; defaults roll -0.05, hop -0.1 (conf/config.yaml)
 MOVE_REWARDS = (-0.01, -0.05, -0.1)
 DEFAULT_ROLL_HOP = (-0.05, -0.1)
-# The random memory pre-fill (§4.1.2) needs an engine change (the lead's): its slot names the key
-# it will read and refuses to run until the composed config has it.
+# The random memory pre-fill (§4.1.2): uniform-random moves stored before frame 0 (the engine's
+# _GroupRun.prefill); check_keys refuses, in one line, an engine without the key.
 PREFILL_KEY = "agent.prefill_frames"
 
 # screen -> condition -> overrides (each condition against today's defaults, `baseline`)

@@ -568,6 +568,8 @@ def train_group(jobs: list[Job]) -> list[dict]:
             run = _GroupRun(jobs, rovers, learners, logs, stop)
             if states is not None:
                 run.load_states(states)
+            else:
+                run.prefill()
             run.loop()
             stop.saving = True  # from here on a signal no longer stops anything: finishing is quicker
             if stop.requested and run.frames < run.total and run.running():
@@ -747,6 +749,32 @@ class _GroupRun:
             self.block = torch.stack([torch.rand(BLOCK_FRAMES, self.columns, generator=g) for g in self.generators], 1)
             self.block_actions = self.actions_of(self.block)
         return self.block[t], self.block_actions[t]
+
+    def prefill(self) -> None:
+        """``agent.prefill_frames`` (§4.1.2's pre-training: "up to 200 000 states are explored
+        initially ... to enrich the memory"): before frame 0, every rover moves uniformly at random
+        that many times, episodes restarting as in training, and each move is stored in its agent's
+        memory (with PER's new-transition priority). Nothing learns, nothing is logged and no frame
+        is counted; ε, the frame budget and the rovers' starts are those of a run without it. The
+        draws come from each agent's own generator, so the contract stays: the same config and seed,
+        the same run."""
+        frames = int(self.cfg.agent.get("prefill_frames", 0) or 0)
+        if frames <= 0:
+            return
+        rv, ln, n = self.rovers, self.learners, self.n
+        start_state, start_steps = rv.state.clone(), rv.steps.clone()
+        width = 2 * n + 2 * n * rv.slips  # per step: N actions, N start draws, (2 N slip draws)
+        for first in range(0, -(-frames // n), BLOCK_FRAMES):
+            steps = min(BLOCK_FRAMES, -(-frames // n) - first)
+            block = torch.stack([torch.rand(steps, width, generator=g) for g in self.generators], 1)
+            for u in block:  # [K, width]
+                action = (u[:, :n] * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+                slips = u[:, 2 * n:].reshape(self.k, n, 2) if rv.slips else None
+                nxt, _, _, _, done, moves = rv.step(action, slips)
+                ln.store(moves, action)
+                rv.state = torch.where(done, rv.draw_start(u[:, n: 2 * n]), nxt)
+                rv.steps = torch.where(done, 0, rv.steps)
+        rv.state, rv.steps = start_state, start_steps
 
     def loop(self) -> None:
         rv, ln, n = self.rovers, self.learners, self.n
