@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 ARGS   ?=
 
-.PHONY: setup run test test-browser test-slow test-cluster test-peers test-bodies test-stats lint bench \
+.PHONY: setup run test test-browser test-slow test-cluster test-peers test-bodies test-stats test-search lint bench \
         bench-peers bodies verdict docs clean
 
 # One virtual environment, filled stage by stage: `make setup` installs the package and its base
@@ -95,6 +95,10 @@ test-bodies: $(VENV)/.installed-dev $(VENV)/.installed-bodies bodies
 # recomputed from the committed results tables, and the tests that recompute them
 test-stats: $(VENV)/.installed-dev $(VENV)/.installed-stats
 	$(PY) -m pytest -m stats $(ARGS)
+
+# The Optuna search over hopper_rl.search's trials (hydra/sweeper=repaired: the search extra)
+test-search: $(VENV)/.installed-dev $(VENV)/.installed-search
+	$(PY) -m pytest -m search $(ARGS)
 
 # VERDICT.md, protocol/statistics.md and long_budget.md's summary from the committed results tables
 # (experiments/build.py runs the same after rebuilding the tables from sweeps)

@@ -39,6 +39,7 @@ ENTRY_POINTS = {  # conf/<name>.yaml -> the command that reads it (hydra.main's 
     "closed_loop": "python -m hopper_rl.closed_loop",
     "pretrain": "python -m hopper_rl.pretrain",
     "sites": "python -m hopper_rl.sites",
+    "search": "python -m hopper_rl.search",
 }
 GROUP_HOW = {  # how a group's option is chosen on the command line
     "exp": "+exp=NAME",

@@ -637,6 +637,21 @@ class PretrainConfig(RunConfig):  # conf/pretrain.yaml
     test_sets: dict[str, PretrainTestSet] = MISSING
 
 
+@dataclass
+class Search:  # conf/search.yaml: one trial's seeds x maps (hopper_rl/search.py)
+    exps: list[str] = MISSING
+    seeds: int = MISSING
+    first_seed: int = MISSING
+    frames: int = MISSING
+    objective: str = MISSING
+    width: int | None = MISSING
+
+
+@dataclass
+class SearchConfig(RunConfig):  # conf/search.yaml
+    search: Search = MISSING
+
+
 TOP_SCALARS = ("seed", "threads", "resume", "progress")  # RunConfig's own values (the rest are blocks)
 
 
@@ -673,6 +688,7 @@ SCHEMAS: dict[tuple[str, str], type] = {
     (f"{GROUP}/top", "closed_loop"): ClosedLoopConfig,
     (f"{GROUP}/top", "sites"): SitesConfig,
     (f"{GROUP}/top", "pretrain"): PretrainConfig,
+    (f"{GROUP}/top", "search"): SearchConfig,
 }
 
 # Each topic's checks, in the order a run reports them (the first failing one is the error).

@@ -191,7 +191,7 @@ def test_the_top_level_and_each_entry_points_own_keys_are_typed(config_name, ove
 
 
 ENTRY_POINTS = ("hopper_rl.run", "hopper_rl.plan", "hopper_rl.evaluate", "hopper_rl.closed_loop",
-                "hopper_rl.pretrain", "hopper_rl.sites")
+                "hopper_rl.pretrain", "hopper_rl.sites", "hopper_rl.search")
 
 
 @pytest.mark.parametrize("module", ENTRY_POINTS)

@@ -1,0 +1,22 @@
+# python -m hopper_rl.search: one trial of a search over the paper's agent family (issue 22 §4):
+# search.seeds seeds on each map of search.exps, trained as one vectorised group; prints and returns
+# its score (hopper_rl/search.py). `-m hydra/sweeper=repaired` runs the Optuna search over it
+# (conf/hydra/sweeper/repaired.yaml; the search extra: pip install -e '.[search]').
+defaults:
+  - config
+  - override hopper_schema/top@_here_: search   # the top level's schema, with this command's own keys
+  - _self_
+
+search:
+  exps: [discrete, terrainB]   # +exp= names; each job gets its map's own experiment settings
+  seeds: 3                     # seeds first_seed .. first_seed + seeds - 1 on every map
+  first_seed: 0
+  frames: 200000               # collector.total_frames of every job (the paper's budget)
+  objective: paper             # what the agent learns from: paper | g1 | g099_goal1 (hopper_rl/search.py OBJECTIVES)
+  width: null                  # agent.hidden=[width, width]; null: the agent's own (Table 2: [15, 15])
+
+hydra:
+  run:
+    dir: outputs/search/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/search/${now:%Y-%m-%d}/${now:%H-%M-%S}

@@ -1,0 +1,119 @@
+"""``python -m hopper_rl.search``: one trial of a search over the paper's agent family (issue 22 §4).
+
+    python -m hopper_rl.search agent.lr=0.001 search.objective=g1       # one trial, its score printed
+    python -m hopper_rl.search -m hydra/sweeper=repaired                 # the Optuna search (extra: search)
+
+A trial trains ``search.seeds`` seeds on each map of ``search.exps`` (``+exp=`` names) as **one
+vectorised group** in the one engine (:func:`hopper_rl.train.engine.train_group`): its jobs differ
+only in seed and terrain, so the 3 seeds x 2 maps of a trial cost one group's time, not six runs'.
+Every other override of the trial (the sweeper's parameters, or the command line's) applies to
+every job, after the experiment's own settings. Two search keys stand for several agent keys:
+``search.objective`` (what the agent learns from: :data:`OBJECTIVES`) and ``search.width``
+(``agent.hidden=[w, w]``).
+
+The score, returned to the sweeper (Optuna maximises it) and printed: the fraction of jobs whose
+final greedy path is min-energy optimal (the oracle's energy), plus 1/100 of the fraction that
+reach the goal, so that among trials with no optimal path those that reach the goal rank first
+(a tie-break only: one optimal job outweighs any number that only reach). The oracle only scores;
+nothing from it enters training. Writes ``trial.json`` (the score, its parts, every job's
+outcome) and, per job, the run's usual outputs in ``EXP/seedN/`` of the trial's directory.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import hydra
+from hydra import compose
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from hopper_rl.cli import closest
+from hopper_rl.errors import HopperError, exit_on_error
+from hopper_rl.jsonfile import write_json
+
+# What the agent learns from, by name (experiments/repaired/objectives.md: why each; the oracle's
+# check that each one's optimum is the min-energy route on the seven experiments). `paper` is
+# Table 2's: gamma 0.9 on the environment's reward. env.reward, which scores, is never changed.
+OBJECTIVES: dict[str, list[str]] = {
+    "paper": ["agent.gamma=0.9", "agent.learning_reward=null"],
+    "g1": ["agent.gamma=1.0", "agent.learning_reward={move_scale:1.0,step_cost:0.001,goal:10.0,hazard:-5.0}"],
+    "g099_goal1": ["agent.gamma=0.99", "agent.learning_reward={move_scale:1.0,step_cost:0.0,goal:1.0,hazard:-5.0}"],
+}
+REACHED_WEIGHT = 0.01  # the tie-break's weight (module docstring)
+# keys a trial sets itself: a forwarded override of these would be silently replaced
+OWN = ("+exp", "exp", "seed", "collector.total_frames", "record.mode", "progress")
+
+
+def job_overrides(cfg: DictConfig, task: list[str]) -> list[str]:
+    """The overrides every job of the trial gets: the trial's own (but ``search.*``), then the
+    objective's and the width's."""
+    s = cfg.search
+    if s.objective not in OBJECTIVES:
+        hint = closest(str(s.objective), list(OBJECTIVES))
+        raise HopperError(f"search.objective must be one of {', '.join(OBJECTIVES)}, got {s.objective!r}"
+                          + (f"; did you mean {hint}?" if hint else ""))
+    if int(s.seeds) < 1 or not list(s.exps):
+        raise HopperError(f"a trial needs search.seeds >= 1 and at least one map in search.exps, got "
+                          f"{s.seeds} and {list(s.exps)}")
+    forwarded = []
+    for o in task:
+        key = o.split("=", 1)[0]
+        if key.lstrip("+~").startswith("search."):
+            continue
+        if key in OWN or key.lstrip("+~") in OWN:
+            raise HopperError(f"{key} is set by the trial (search.exps, search.seeds, search.frames); "
+                              f"drop {o!r} from the command line")
+        forwarded.append(o)
+    width = [] if s.width is None else [f"agent.hidden=[{int(s.width)},{int(s.width)}]"]
+    return [*forwarded, *OBJECTIVES[str(s.objective)], *width]
+
+
+def score(summaries: list[dict]) -> dict:
+    """The trial's score and its parts from its jobs' summaries."""
+    n = len(summaries)
+    optimal = sum(bool(s["optimal"]) for s in summaries) / n
+    reached = sum(bool(s["greedy"]["reached"]) for s in summaries) / n
+    return {"score": optimal + REACHED_WEIGHT * reached, "optimal_rate": optimal, "reached_rate": reached,
+            "jobs": n}
+
+
+@hydra.main(config_path="../conf", config_name="search", version_base="1.3")
+@exit_on_error
+def main(cfg: DictConfig) -> float:
+    hc = HydraConfig.get()
+    trial_dir = Path(hc.runtime.output_dir)
+    overrides = job_overrides(cfg, list(hc.overrides.task))
+    s = cfg.search
+    from hopper_rl.train.inputs import prepare
+
+    jobs_cfg = []
+    for exp in s.exps:
+        for seed in range(int(s.first_seed), int(s.first_seed) + int(s.seeds)):
+            job_cfg = compose(config_name="config", overrides=[
+                f"+exp={exp}", f"seed={seed}", *overrides, f"collector.total_frames={int(s.frames)}",
+                "record.mode=off", "progress=false"])
+            jobs_cfg.append((f"{exp}/seed{seed}", job_cfg))
+    import torch
+
+    from hopper_rl.train.engine import Job, train_group
+
+    torch.set_num_threads(int(cfg.threads))
+    jobs = [Job(c, trial_dir / name, name, prepare(c)) for name, c in jobs_cfg]
+    summaries = train_group(jobs)
+    result = score(summaries)
+    write_json(trial_dir / "trial.json", {
+        **result, "overrides": overrides, "frames": int(s.frames),
+        "per_job": [{"job": name, "reached": bool(x["greedy"]["reached"]), "optimal": bool(x["optimal"]),
+                     "energy": x["greedy"]["energy"], "first_success": x["first_success"]}
+                    for (name, _), x in zip(jobs_cfg, summaries, strict=True)]})
+    print(f"trial {trial_dir}: score {result['score']:.4f} (min-energy optimal {result['optimal_rate']:.3f}, "
+          f"reached {result['reached_rate']:.3f} of {result['jobs']} jobs)", file=sys.stderr)
+    return float(result["score"])
+
+
+if __name__ == "__main__":
+    from hopper_rl.cli import run_entry
+
+    run_entry(main)

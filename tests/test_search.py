@@ -1,0 +1,107 @@
+"""``python -m hopper_rl.search`` (issue 22 §4): a trial is one group of seeds x maps in the one
+engine, its score the greedy optimal rate (+ the reached rate / 100); ``hydra/sweeper=repaired``
+is Optuna's search over it (the search extra, ``make test-search``)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+from helpers import compose_cfg
+
+from hopper_rl.errors import HopperError
+from hopper_rl.search import OBJECTIVES, REACHED_WEIGHT, job_overrides, score
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _search(*overrides: str):
+    return compose_cfg(*overrides, config_name="search")
+
+
+def test_a_trial_forwards_its_overrides_and_expands_the_objective_and_width():
+    cfg = _search("search.objective=g1", "search.width=64")
+    out = job_overrides(cfg, ["agent.lr=0.001", "search.objective=g1", "search.width=64", "env.observation=relative"])
+    assert out == ["agent.lr=0.001", "env.observation=relative", *OBJECTIVES["g1"], "agent.hidden=[64,64]"]
+    # the paper's objective and the agent's own width: only Table 2's gamma and reward
+    assert job_overrides(_search(), []) == OBJECTIVES["paper"]
+
+
+@pytest.mark.parametrize(("overrides", "task", "says"), [
+    (("search.objective=g099goal1",), [],
+     "search.objective must be one of paper, g1, g099_goal1, got 'g099goal1'; did you mean g099_goal1?"),
+    (("search.seeds=0",), [], "a trial needs search.seeds >= 1"),
+    ((), ["seed=3"], "seed is set by the trial"),
+    ((), ["+exp=terrainA"], "+exp is set by the trial"),
+    ((), ["collector.total_frames=10"], "collector.total_frames is set by the trial"),
+])
+def test_a_trial_refuses_settings_it_would_replace(overrides, task, says):
+    with pytest.raises(HopperError) as err:
+        job_overrides(_search(*overrides), task)
+    assert says in str(err.value)
+
+
+def test_the_score_ranks_optimal_first_and_reaching_as_a_tie_break():
+    def s(reached: bool, optimal: bool) -> dict:
+        return {"greedy": {"reached": reached}, "optimal": optimal}
+
+    one_optimal = score([s(True, True), s(False, False), s(False, False), s(False, False)])
+    all_reach = score([s(True, False)] * 4)
+    assert one_optimal == {"score": 0.25 + REACHED_WEIGHT * 0.25, "optimal_rate": 0.25, "reached_rate": 0.25,
+                           "jobs": 4}
+    assert all_reach["score"] == pytest.approx(REACHED_WEIGHT) and one_optimal["score"] > all_reach["score"]
+
+
+def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "search.frames=600", "search.seeds=2",
+                        "search.first_seed=4", "search.objective=g099_goal1", "search.width=8", "agent.lr=0.004",
+                        f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    trial = json.loads((tmp_path / "trial.json").read_text())
+    names = [j["job"] for j in trial["per_job"]]
+    assert names == ["discrete/seed4", "discrete/seed5", "terrainB/seed4", "terrainB/seed5"]
+    summaries = [json.loads((tmp_path / n / "summary.json").read_text()) for n in names]
+    # the score from the runs' own summaries, recomputed here
+    optimal = sum(bool(x["optimal"]) for x in summaries) / 4
+    reached = sum(bool(x["greedy"]["reached"]) for x in summaries) / 4
+    assert trial["score"] == pytest.approx(optimal + REACHED_WEIGHT * reached)
+    assert f"score {trial['score']:.4f}" in r.stderr
+    for name, x in zip(names, summaries, strict=True):
+        assert x["frames"] == 600 and x["seed"] == int(name[-1])
+        cfg = torch.load(tmp_path / name / "checkpoint.pt", weights_only=True)["config"]
+        # every job: its map's experiment, the trial's overrides, the objective and the width
+        assert cfg["agent"]["gamma"] == 0.99 and cfg["agent"]["lr"] == 0.004 and cfg["agent"]["hidden"] == [8, 8]
+        assert cfg["agent"]["learning_reward"] == {"move_scale": 1.0, "step_cost": 0.0, "goal": 1.0, "hazard": -5.0}
+        assert cfg["env"]["reward"]["goal"] == 10.0  # the scored reward is the environment's, unchanged
+    assert summaries[0]["oracle"]["min_energy_path"] != summaries[2]["oracle"]["min_energy_path"]  # two maps
+
+
+def test_a_bad_trial_setting_is_one_line_and_exit_2(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "search.objective=g099goal1",
+                        f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0, r.stderr
+    assert "did you mean g099_goal1?" in r.stderr
+
+
+@pytest.mark.search
+def test_the_optuna_search_runs_trials_and_reports_the_best(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "-m", "hydra/sweeper=repaired",
+                        "hydra.sweeper.n_trials=3", "search.frames=400", "search.seeds=1",
+                        f"hydra.sweep.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    trials = [json.loads((tmp_path / str(i) / "trial.json").read_text()) for i in range(3)]
+    best = yaml.safe_load((tmp_path / "optimization_results.yaml").read_text())
+    assert best["best_value"] == pytest.approx(max(t["score"] for t in trials))
+    space = yaml.safe_load((ROOT / "conf/hydra/sweeper/repaired.yaml").read_text())["params"]
+    assert set(best["best_params"]) == set(space)
+    # each trial's parameters reached its jobs: the width the sampler chose is each job's
+    for i, t in enumerate(trials):
+        hydra_overrides = yaml.safe_load((tmp_path / str(i) / ".hydra" / "overrides.yaml").read_text())
+        width = next(o.split("=")[1] for o in hydra_overrides if o.startswith("search.width="))
+        cfg = torch.load(tmp_path / str(i) / t["per_job"][0]["job"] / "checkpoint.pt", weights_only=True)["config"]
+        assert cfg["agent"]["hidden"] == [int(width)] * 2
