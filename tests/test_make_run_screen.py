@@ -19,7 +19,7 @@ from hopper_rl.evaluate import PRETRAINED
 from hopper_rl.oracle import build_model, min_energy_path
 from hopper_rl.terrain import make_terrain
 from hopper_rl.train.planner_eval import sweep_maps
-from hopper_rl.train.report import format_planner_lines
+from hopper_rl.train.report import format_planner_lines, format_sweep_summary
 
 SWEEP = [*TINY, "agent=tabular", "env.num_envs=64", "eval.every_frames=1024", "agent.batch_size=256",
          "replay.size=20000", "record.mode=off", "collector.total_frames=2048", "progress=false"]
@@ -94,6 +94,18 @@ def test_a_planner_that_misses_the_optimum_is_reported_as_measured(sweep, tmp_pa
     assert m["verdict"] == verdict
     assert (None if m["energy"] is None else float(m["energy"])) == energy
     assert f"checkpoint={bad}" in lines[lines.index(m.group(0)) + 1]
+
+
+def test_the_end_screen_points_at_recordings_only_where_there_are_some(sweep, tmp_path):
+    _, screen = sweep  # record.mode=off: no recording.rrd, so no command to open them
+    assert "recordings: none in the job directories (record.mode=off writes none)" in screen
+    assert "analysis.view" not in screen
+    jobs = [tmp_path / "0", tmp_path / "1"]
+    for d in jobs:
+        d.mkdir()
+    (jobs[1] / "recording.rrd").write_bytes(b"")
+    text = format_sweep_summary(jobs, tmp_path)
+    assert "recording.rrd, 1 of 2 job(s)" in text and "-m analysis.view" in text
 
 
 def test_the_end_screen_can_leave_the_planner_out(tmp_path):
