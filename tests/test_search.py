@@ -105,3 +105,14 @@ def test_the_optuna_search_runs_trials_and_reports_the_best(tmp_path):
         width = next(o.split("=")[1] for o in hydra_overrides if o.startswith("search.width="))
         cfg = torch.load(tmp_path / str(i) / t["per_job"][0]["job"] / "checkpoint.pt", weights_only=True)["config"]
         assert cfg["agent"]["hidden"] == [int(width)] * 2
+    # the report lists every trial with its score, and the best one
+    out = tmp_path / "search.md"
+    r = subprocess.run([sys.executable, "experiments/repaired/search_report.py", str(tmp_path), "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    text = out.read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| ") and line.split(" | ")[0][2:].isdigit()]
+    assert [int(line.split(" | ")[0][2:]) for line in rows] == [0, 1, 2]
+    best_number = max(range(3), key=lambda i: trials[i]["score"])
+    assert f"**Best trial: {best_number}, score {trials[best_number]['score']:.3f}**" in text
+    assert "search.frames" not in text.split("## Sensitivity")[1]  # fixed on the command line, not searched
