@@ -70,14 +70,14 @@ def test_the_runner_trains_two_screens_and_writes_tables_that_match_the_runs(tmp
     assert out.read_text() == text
 
 
-def test_the_prefill_slot_refuses_to_run_until_the_engine_has_its_key(tmp_path):
-    r = _runner("--screens", "prefill", "--exps", "discrete", "--seeds", "2", "--frames", "2000",
-                "--root", str(tmp_path), "--out", str(tmp_path / "README.md"))
-    assert r.returncode != 0
-    assert r.stderr.strip().splitlines() == [
-        f"error: screen 'prefill' needs {screens.PREFILL_KEY} (a random memory pre-fill before learning), which this "
-        "engine does not have yet; add the key to the engine, then run it"]
-    assert not (tmp_path / "discrete").exists()
+def test_the_prefill_screen_runs_on_this_engine_and_refuses_one_without_its_key(monkeypatch):
+    screens.check_keys(["prefill"])  # agent.prefill_frames is in the config: no error
+    # an engine (config) without the key: one line, before anything is trained
+    monkeypatch.setattr(screens, "PREFILL_KEY", "agent.prefill_framez")
+    with pytest.raises(SystemExit) as err:
+        screens.check_keys(["prefill"])
+    assert str(err.value) == ("error: screen 'prefill' needs agent.prefill_framez (a random memory pre-fill before "
+                              "learning), which this engine does not have yet; add the key to the engine, then run it")
 
 
 @pytest.mark.parametrize(("args", "message"), [

@@ -59,4 +59,5 @@ def test_one_bar_for_a_joblib_sweep_and_its_end_screen(tmp_path):
         assert s["optimal"]
         assert f"     {i}     {s['seed']}  {s['frames']:>8}" in screen
     assert "2 of 2 finished job(s) have a greedy path to the goal, 2 of them min-energy optimal" in screen
-    assert f"-m analysis.view {d}" in screen
+    # record.mode=off (FAST_TINY): no recordings to point at
+    assert "recordings: none in the job directories" in screen and "analysis.view" not in screen
