@@ -93,6 +93,7 @@ SCREEN_TITLES = {
     "prefill": "Random memory pre-fill before learning (§4.1.2) against learning_starts = 200",
 }
 EXPS = ("discrete", "terrainB")
+SPLIT = 0.5  # behaviour success at or above it: a seed whose ε-greedy episodes mostly reach the goal
 BASELINE = "baseline"
 
 
@@ -191,7 +192,10 @@ def _behaviour(values: list[float]) -> str:
     if not values:
         return "—"
     sd = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{statistics.fmean(values):.2f} ± {sd:.2f} ({min(values):.2f}-{max(values):.2f})"
+    # the split first: on discrete the seeds fall in two bands, which a mean ± sd hides (issue 22 §5)
+    high = sum(v >= SPLIT for v in values)
+    return (f"{high} of {len(values)} ≥ {SPLIT}; {statistics.fmean(values):.2f} ± {sd:.2f} "
+            f"({min(values):.2f}-{max(values):.2f})")
 
 
 def table(screen: str, exp: str, args: argparse.Namespace) -> list[str]:
@@ -201,7 +205,8 @@ def table(screen: str, exp: str, args: argparse.Namespace) -> list[str]:
         return [f"_{exp}: no baseline runs in {args.root / exp / BASELINE}._", ""]
     base = scores(base_runs, args.frames)
     lines = ["| condition | overrides | seeds | greedy reached | p | min-energy optimal | p | "
-             "behaviour success, last 100 (mean ± sd, min-max) | first success | median frames to it | p |",
+             "behaviour success, last 100 (seeds ≥ 0.5; mean ± sd, min-max) | first success | median frames to it "
+             "| p |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in [BASELINE, *SCREENS[screen]]:
         runs = summaries(args.root / exp / name)
