@@ -332,7 +332,7 @@ runs; the short starts are where this control has power."""
 
 
 def readme(cells: dict[tuple[int, float], Cell], jobs: list[Job], unfinished: list[Path], commands: list[dict],
-           root_label: str) -> str:
+           root_label: str, commit: str | None = None) -> str:
     starts = {j.d: j.start for j in jobs}
     optima = {(d, g): gamma_optimum(starts[d], g) for d, g in cells}
     seeds = sorted({j.seed for j in jobs})
@@ -343,6 +343,8 @@ def readme(cells: dict[tuple[int, float], Cell], jobs: list[Job], unfinished: li
     walls = "\n".join(f"| {c['gamma']:g} | {c['wall_seconds']:.0f} | {c['rc']} | {c.get('finished_utc', '')} |"
                       for c in commands)
     total_wall = sum(c["wall_seconds"] for c in commands)
+    commits = sorted({c["commit"] for c in commands if c.get("commit")} | ({commit} if commit else set()))
+    engine = ", ".join(f"`{c}`" for c in commits) or "not recorded"
     unf = ("\n\nUnfinished jobs (no `summary.json`, not in the table): "
            + ", ".join(f"`{p.relative_to(p.parents[1])}`" for p in unfinished) + ".") if unfinished else ""
     return f"""# Positive control: does the paper's agent converge from short horizons? (issue 22 §1)
@@ -389,6 +391,8 @@ python experiments/positive_control/build.py {root_label}
 
 Total wall: {total_wall:.0f} s.{unf}
 
+Engine version (git commit of the code that trained these runs): {engine}.
+
 {_budget_note(jobs, seeds, frames)}
 
 ## Results
@@ -420,7 +424,8 @@ The numbers behind it, by γ:
 """
 
 
-def build(root: Path, out: Path, root_label: str | None = None) -> dict[tuple[int, float], Cell]:
+def build(root: Path, out: Path, root_label: str | None = None, commit: str | None = None
+          ) -> dict[tuple[int, float], Cell]:
     jobs, unfinished = collect(root)
     if not jobs:
         raise SystemExit(f"error: no finished job (summary.json) under {root}")
@@ -428,7 +433,7 @@ def build(root: Path, out: Path, root_label: str | None = None) -> dict[tuple[in
     out.mkdir(parents=True, exist_ok=True)
     figure(cells, out / "convergence.png")
     label = root_label or _label(root)
-    (out / "README.md").write_text(readme(cells, jobs, unfinished, _commands(root), label))
+    (out / "README.md").write_text(readme(cells, jobs, unfinished, _commands(root), label, commit))
     return cells
 
 
@@ -443,8 +448,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("root", nargs="?", default=str(ROOT / "multirun" / "positive_control"))
     p.add_argument("--out", default=str(HERE))
+    p.add_argument("--commit", help="the engine's git commit, for sweeps whose commands.json does not record it")
     a = p.parse_args(argv)
-    cells = build(Path(a.root), Path(a.out))
+    cells = build(Path(a.root), Path(a.out), commit=a.commit)
     print(markdown_table(cells, {}))
     return 0
 

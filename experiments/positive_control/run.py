@@ -59,12 +59,14 @@ def main(argv: list[str] | None = None) -> int:
         print(shown, flush=True)
         if a.dry_run:
             continue
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
         t0 = time.time()
         rc = subprocess.call(cmd, env=os.environ.copy())
         wall = round(time.time() - t0, 1)
         print(f"  rc {rc}, {wall} s wall", flush=True)
         done.append({"driver": "python experiments/positive_control/run.py " + " ".join(map(shlex.quote, argv_shown)),
                      "gamma": gamma, "sweep_dir": sweep_dir, "command": shown, "rc": rc, "wall_seconds": wall,
+                     "commit": commit,
                      "finished_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())})
         log.write_text(json.dumps(done, indent=2) + "\n")
     return 0
