@@ -43,7 +43,7 @@ OBJECTIVES: dict[str, list[str]] = {
 }
 REACHED_WEIGHT = 0.01  # the tie-break's weight (module docstring)
 # keys a trial sets itself: a forwarded override of these would be silently replaced
-OWN = ("+exp", "exp", "seed", "collector.total_frames", "record.mode", "progress")
+OWN = ("exp", "seed", "collector.total_frames", "record.mode", "progress")  # with or without +/~
 
 
 def job_overrides(cfg: DictConfig, task: list[str]) -> list[str]:
@@ -60,9 +60,10 @@ def job_overrides(cfg: DictConfig, task: list[str]) -> list[str]:
     forwarded = []
     for o in task:
         key = o.split("=", 1)[0]
-        if key.lstrip("+~").startswith("search."):
+        name = key.lstrip("+~")
+        if name.startswith("search."):
             continue
-        if key in OWN or key.lstrip("+~") in OWN:
+        if name in OWN:
             raise HopperError(f"{key} is set by the trial (search.exps, search.seeds, search.frames); "
                               f"drop {o!r} from the command line")
         forwarded.append(o)

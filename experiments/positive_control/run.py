@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from provenance import git_commit  # noqa: E402
 from starts import DISTANCES, compose_exp, start_cell  # noqa: E402
 
 
@@ -59,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         print(shown, flush=True)
         if a.dry_run:
             continue
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+        commit = git_commit()  # the code as the sweep starts: it is what trains
         t0 = time.time()
         rc = subprocess.call(cmd, env=os.environ.copy())
         wall = round(time.time() - t0, 1)

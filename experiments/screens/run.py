@@ -33,10 +33,11 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-for p in (str(ROOT), str(ROOT / "experiments" / "protocol")):
+for p in (str(ROOT), str(ROOT / "experiments"), str(ROOT / "experiments" / "protocol")):
     if p not in sys.path:
         sys.path.insert(0, p)
 
+from provenance import git_commit  # noqa: E402
 from readings import behaviour  # noqa: E402
 
 from analysis.stats import fisher_exact_p, mann_whitney_p  # noqa: E402
@@ -137,14 +138,6 @@ def summaries(sweep_dir: Path) -> list[tuple[Path, dict]]:
 def complete(sweep_dir: Path, seeds: int, frames: int) -> bool:
     runs = summaries(sweep_dir) if sweep_dir.is_dir() else []
     return sorted(int(s["seed"]) for _, s in runs) == list(range(seeds)) and all(s["frames"] == frames for _, s in runs)
-
-
-def git_commit() -> str:
-    r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
-    head = r.stdout.strip() or "unknown"
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True,
-                           text=True).stdout.strip()
-    return head + ("+uncommitted" if dirty else "")
 
 
 def train(args: argparse.Namespace, wanted: dict[str, list[str]]) -> None:

@@ -237,6 +237,11 @@ def resume_key(job: Job) -> str:
     return json.dumps({"frames": state["frames"], "members": state["group"]["members"]})
 
 
+def uniform_actions(uniform: torch.Tensor) -> torch.Tensor:
+    """Uniform draws in [0, 1) -> actions, each of the 4 with probability 1/4."""
+    return (uniform * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+
+
 class Rovers:
     """``env.num_envs`` rovers (N) per agent, each agent's on its own job's map: the jobs' transition
     tables concatenated (agent k's cells offset by the cells before it), so one gather steps every
@@ -287,6 +292,12 @@ class Rovers:
         pick = (uniform * self.pool_size).long().clamp_(max=self.pool_size - 1)
         pick = pick + (pick >= self.goal_local).long()  # skip the goal
         return torch.where(self.random_start, pick + self.offset[:, None], self.start)
+
+    def restart(self, nxt: torch.Tensor, done: torch.Tensor, uniform: torch.Tensor) -> None:
+        """After a step: the rovers whose episode ended (``done``) at new start cells (drawn from
+        ``uniform [K, N]``) with their step counts at 0, the others at ``nxt``."""
+        self.state = torch.where(done, self.draw_start(uniform), nxt)
+        self.steps = torch.where(done, 0, self.steps)
 
     def executed(self, action: torch.Tensor, uniform: torch.Tensor) -> torch.Tensor:
         """The actions executed for the chosen ones under ``env.slip`` (HopperEnv.slipped's rule,
@@ -739,7 +750,7 @@ class _GroupRun:
     # -- the loop -----------------------------------------------------------------------------------
     def actions_of(self, block: torch.Tensor) -> torch.Tensor:
         """The random actions ``[..., K, N]`` a block of draws gives (its second group of N columns)."""
-        return (block[..., self.n: 2 * self.n] * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+        return uniform_actions(block[..., self.n: 2 * self.n])
 
     def draws(self) -> tuple[torch.Tensor, torch.Tensor]:
         """This step's uniform draws ``[K, columns]``, each row from its own agent's generator, and
@@ -767,13 +778,12 @@ class _GroupRun:
         for first in range(0, -(-frames // n), BLOCK_FRAMES):
             steps = min(BLOCK_FRAMES, -(-frames // n) - first)
             block = torch.stack([torch.rand(steps, width, generator=g) for g in self.generators], 1)
-            for u in block:  # [K, width]
-                action = (u[:, :n] * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
+            actions = uniform_actions(block[..., :n])  # the block's actions at once: [steps, K, N]
+            for u, action in zip(block, actions, strict=True):  # [K, width], [K, N]
                 slips = u[:, 2 * n:].reshape(self.k, n, 2) if rv.slips else None
                 nxt, _, _, _, done, moves = rv.step(action, slips)
                 ln.store(moves, action)
-                rv.state = torch.where(done, rv.draw_start(u[:, n: 2 * n]), nxt)
-                rv.steps = torch.where(done, 0, rv.steps)
+                rv.restart(nxt, done, u[:, n: 2 * n])
         rv.state, rv.steps = start_state, start_steps
 
     def loop(self) -> None:
@@ -815,8 +825,7 @@ class _GroupRun:
             if y is None:  # with several frames per batch: the TD targets before this batch's updates
                 y = ln.td_target(stored_reward, next_obs, discount)
             if self.track(reward, y, nxt, success, done):  # an episode ended: new start cells there
-                rv.state = torch.where(done, rv.draw_start(u[:, 2 * n: 3 * n]), nxt)
-                rv.steps = torch.where(done, 0, rv.steps)
+                rv.restart(nxt, done, u[:, 2 * n: 3 * n])
                 obs = rv.observe(rv.state)
                 if self.recording:
                     self.history[0] = torch.where(done[:, 0], rv.state[:, 0] - rv.offset, self.history[0])

@@ -150,11 +150,11 @@ def format_sweep_summary(job_dirs: list[Path], sweep_dir: Path, planner: list[st
                          f"frame {min(paper)}, {min(paper) / budget:.1f}x this budget "
                          f"(more: collector.total_frames=200000)")
     lines += planner or []
-    py = shown_path(Path(sys.executable))
     recorded = sum((d / "recording.rrd").is_file() for d in job_dirs)
     if not recorded:  # record.mode=off: nothing to point at
         lines.append("  recordings: none in the job directories (record.mode=off writes none)")
         return "\n".join(lines)
+    py = shown_path(Path(sys.executable))
     lines.append(f"  recordings: {shown_path(sweep_dir)}/<job>/recording.rrd, {recorded} of {len(job_dirs)} job(s)")
     lines.append(f"  all jobs in one view: {py} -m analysis.view {shown_path(sweep_dir)}   "
                  f"(writes {shown_path(sweep_dir)}/sweep.rrd and prints the command that opens it)")
