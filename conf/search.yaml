@@ -20,3 +20,7 @@ hydra:
     dir: outputs/search/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
     dir: multirun/search/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    # a trial's directory: the launch's time, then its number in that launch. Hydra numbers a
+    # launch's jobs from 0, so a study continued in the same sweep directory (same
+    # hydra.sweeper.storage) would otherwise write its trial 0 over the first launch's trial 0.
+    subdir: ${now:%Y%m%d-%H%M%S}-${hydra.job.num}

@@ -25,8 +25,10 @@ import sys
 from pathlib import Path
 
 import hydra
+import yaml
 from hydra import compose
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from hopper_rl.cli import closest
@@ -42,6 +44,7 @@ OBJECTIVES: dict[str, list[str]] = {
     "g099_goal1": ["agent.gamma=0.99", "agent.learning_reward={move_scale:1.0,step_cost:0.0,goal:1.0,hazard:-5.0}"],
 }
 REACHED_WEIGHT = 0.01  # the tie-break's weight (module docstring)
+TRIAL = "trial.json"
 # keys a trial sets itself: a forwarded override of these would be silently replaced
 OWN = ("exp", "seed", "collector.total_frames", "record.mode", "progress")  # with or without +/~
 
@@ -71,6 +74,24 @@ def job_overrides(cfg: DictConfig, task: list[str]) -> list[str]:
     return [*forwarded, *OBJECTIVES[str(s.objective)], *width]
 
 
+def check_new_trial(trial_dir: Path, task: list[str], sweep: bool) -> None:
+    """Refuse, before anything is trained, a trial that would overwrite a finished one or, in a
+    sweep, repeat one: Optuna's seeded samplers draw the same start-up parameters whenever a study
+    is continued (same ``hydra.sweeper.storage``) with the same ``sampler.seed``, which would train
+    the same jobs again for no new information."""
+    if (trial_dir / TRIAL).exists():
+        raise HopperError(f"{trial_dir} already holds a finished trial ({TRIAL}); give this one its own directory")
+    if not sweep:
+        return
+    mine = sorted(task)
+    for done in sorted(trial_dir.parent.glob(f"*/{TRIAL}")):
+        hydra_overrides = done.parent / ".hydra" / "overrides.yaml"
+        if hydra_overrides.is_file() and sorted(yaml.safe_load(hydra_overrides.read_text()) or []) == mine:
+            raise HopperError(f"this trial's parameters are those of the finished trial {done.parent.name} in "
+                              f"{trial_dir.parent}: a study continued with the same sampler seed repeats its "
+                              "trials; continue it with another hydra.sweeper.sampler.seed")
+
+
 def score(summaries: list[dict]) -> dict:
     """The trial's score and its parts from its jobs' summaries."""
     n = len(summaries)
@@ -86,6 +107,7 @@ def main(cfg: DictConfig) -> float:
     hc = HydraConfig.get()
     trial_dir = Path(hc.runtime.output_dir)
     overrides = job_overrides(cfg, list(hc.overrides.task))
+    check_new_trial(trial_dir, list(hc.overrides.task), sweep=hc.mode == RunMode.MULTIRUN)
     s = cfg.search
     from hopper_rl.train.inputs import prepare
 
@@ -104,7 +126,7 @@ def main(cfg: DictConfig) -> float:
     jobs = [Job(c, trial_dir / name, name, prepare(c)) for name, c in jobs_cfg]
     summaries = train_group(jobs)
     result = score(summaries)
-    write_json(trial_dir / "trial.json", {
+    write_json(trial_dir / TRIAL, {
         **result, "overrides": overrides, "frames": int(s.frames),
         "per_job": [{"job": name, "reached": bool(x["greedy"]["reached"]), "optimal": bool(x["optimal"]),
                      "energy": x["greedy"]["energy"], "first_success": x["first_success"]}

@@ -15,7 +15,7 @@ import yaml
 from helpers import compose_cfg
 
 from hopper_rl.errors import HopperError
-from hopper_rl.search import OBJECTIVES, REACHED_WEIGHT, job_overrides, score
+from hopper_rl.search import OBJECTIVES, REACHED_WEIGHT, TRIAL, check_new_trial, job_overrides, score
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -44,6 +44,40 @@ def test_a_trial_refuses_settings_it_would_replace(overrides, task, says):
     with pytest.raises(HopperError) as err:
         job_overrides(_search(*overrides), task)
     assert says in str(err.value)
+
+
+def _finished_trial(d: Path, overrides: list[str], score: float = 0.0) -> None:
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
+    (d / TRIAL).write_text(json.dumps({"score": score, "jobs": 1, "frames": 10, "overrides": [], "per_job": [
+        {"job": "discrete/seed0", "reached": False, "optimal": False, "energy": None, "first_success": None}]}))
+
+
+def test_a_trial_never_overwrites_or_in_a_sweep_repeats_a_finished_one(tmp_path):
+    _finished_trial(tmp_path / "20261221-010831-0", ["agent.lr=0.001", "search.width=64"])
+    with pytest.raises(HopperError, match="already holds a finished trial"):
+        check_new_trial(tmp_path / "20261221-010831-0", ["agent.lr=0.002"], sweep=True)
+    # a continued study replaying the same parameters (in any order) is refused, naming the trial it repeats
+    with pytest.raises(HopperError, match="finished trial 20261221-010831-0 .*another hydra.sweeper.sampler.seed"):
+        check_new_trial(tmp_path / "20261221-042759-0", ["search.width=64", "agent.lr=0.001"], sweep=True)
+    check_new_trial(tmp_path / "20261221-042759-0", ["search.width=64", "agent.lr=0.002"], sweep=True)
+    # a single run by hand may train a finished trial's parameters again, in its own directory
+    check_new_trial(tmp_path / "20261221-042759-0", ["search.width=64", "agent.lr=0.001"], sweep=False)
+
+
+def test_the_report_numbers_trials_in_the_order_they_ran_across_launches(tmp_path):
+    sys.path.insert(0, str(ROOT / "experiments" / "repaired"))
+    from search_report import read_trials
+
+    for name, lr in [("20261221-042759-10", 5), ("0", 1), ("20261221-042759-2", 4), ("20261221-010831-1", 3),
+                     ("1", 2)]:
+        _finished_trial(tmp_path / name, [f"agent.lr={lr}"])
+    (tmp_path / "20261221-042759-11" / ".hydra").mkdir(parents=True)  # running: parameters, no trial.json
+    (tmp_path / "20261221-042759-11" / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(["agent.lr=6"]))
+    (tmp_path / ".hydra").mkdir()  # the sweep's own files are not trials
+    trials, running = read_trials(tmp_path)
+    assert [t["params"]["agent.lr"] for t in trials] == ["1", "2", "3", "4", "5"]
+    assert [t["number"] for t in trials] == [0, 1, 2, 3, 4] and running == ["20261221-042759-11"]
 
 
 def test_the_score_ranks_optimal_first_and_reaching_as_a_tie_break():
@@ -92,19 +126,35 @@ def test_a_bad_trial_setting_is_one_line_and_exit_2(tmp_path):
 def test_the_optuna_search_runs_trials_and_reports_the_best(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "-m", "hydra/sweeper=repaired",
                         "hydra.sweeper.n_trials=3", "search.frames=400", "search.seeds=1",
-                        f"hydra.sweep.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+                        f"hydra.sweep.dir={tmp_path}", f"hydra.sweeper.storage=sqlite:///{tmp_path / 'study.db'}"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr
-    trials = [json.loads((tmp_path / str(i) / "trial.json").read_text()) for i in range(3)]
+    dirs = sorted((d.parent for d in tmp_path.glob(f"*/{TRIAL}")), key=lambda d: int(d.name.rsplit("-", 1)[1]))
+    assert len(dirs) == 3
+    trials = [json.loads((d / TRIAL).read_text()) for d in dirs]
     best = yaml.safe_load((tmp_path / "optimization_results.yaml").read_text())
     assert best["best_value"] == pytest.approx(max(t["score"] for t in trials))
     space = yaml.safe_load((ROOT / "conf/hydra/sweeper/repaired.yaml").read_text())["params"]
     assert set(best["best_params"]) == set(space)
     # each trial's parameters reached its jobs: the width the sampler chose is each job's
-    for i, t in enumerate(trials):
-        hydra_overrides = yaml.safe_load((tmp_path / str(i) / ".hydra" / "overrides.yaml").read_text())
+    for d, t in zip(dirs, trials, strict=True):
+        hydra_overrides = yaml.safe_load((d / ".hydra" / "overrides.yaml").read_text())
         width = next(o.split("=")[1] for o in hydra_overrides if o.startswith("search.width="))
-        cfg = torch.load(tmp_path / str(i) / t["per_job"][0]["job"] / "checkpoint.pt", weights_only=True)["config"]
+        cfg = torch.load(d / t["per_job"][0]["job"] / "checkpoint.pt", weights_only=True)["config"]
         assert cfg["agent"]["hidden"] == [int(width)] * 2
+    # the study continued in the same directory: with the same sampler seed its first trial would repeat
+    # trial 0, which is refused in one line before anything is written over; with another seed it adds one
+    kept = {d: (d / TRIAL).read_bytes() for d in dirs}
+    storage = f"hydra.sweeper.storage=sqlite:///{tmp_path / 'study.db'}"
+    again = [sys.executable, "-m", "hopper_rl.search", "-m", "hydra/sweeper=repaired", "search.frames=400",
+             "search.seeds=1", f"hydra.sweep.dir={tmp_path}", storage, "hydra.sweeper.n_trials=1"]
+    r = subprocess.run(again, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode != 0 and f"finished trial {dirs[0].name}" in r.stderr, r.stderr
+    assert {d: (d / TRIAL).read_bytes() for d in dirs} == kept
+    r = subprocess.run([*again, "hydra.sweeper.sampler.seed=1"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert len(list(tmp_path.glob(f"*/{TRIAL}"))) == 4 and {d: (d / TRIAL).read_bytes() for d in dirs} == kept
     # the report lists every trial with its score, and the best one
     out = tmp_path / "search.md"
     r = subprocess.run([sys.executable, "experiments/repaired/search_report.py", str(tmp_path), "--out", str(out)],
@@ -112,7 +162,9 @@ def test_the_optuna_search_runs_trials_and_reports_the_best(tmp_path):
     assert r.returncode == 0, r.stderr
     text = out.read_text()
     rows = [line for line in text.splitlines() if line.startswith("| ") and line.split(" | ")[0][2:].isdigit()]
-    assert [int(line.split(" | ")[0][2:]) for line in rows] == [0, 1, 2]
-    best_number = max(range(3), key=lambda i: trials[i]["score"])
-    assert f"**Best trial: {best_number}, score {trials[best_number]['score']:.3f}**" in text
+    assert [int(line.split(" | ")[0][2:]) for line in rows] == [0, 1, 2, 3]
+    added = [p.parent for p in tmp_path.glob(f"*/{TRIAL}") if p.parent not in dirs]
+    scores = [json.loads((d / TRIAL).read_text())["score"] for d in [*dirs, *added]]  # in the order they ran
+    best_number = max(range(4), key=lambda i: scores[i])
+    assert f"**Best trial: {best_number}, score {scores[best_number]:.3f}**" in text
     assert "search.frames" not in text.split("## Sensitivity")[1]  # fixed on the command line, not searched

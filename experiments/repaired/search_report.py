@@ -3,11 +3,11 @@
     python experiments/repaired/search_report.py SWEEP_DIR [--out experiments/repaired/search.md] \
         [--command "the command that ran the search"] [--commit SHA]
 
-Reads every finished trial of the sweep (``SWEEP_DIR/N/trial.json`` and the parameters Optuna gave
-it, ``SWEEP_DIR/N/.hydra/overrides.yaml``) and writes one row per trial (its parameters, score,
-min-energy optimal and reached counts per map, first successes), the best trial, and per parameter
-value the trials that had it and their best and mean score (the sensitivity a search this small
-can show). A trial still running (no ``trial.json``) is listed as such, never scored.
+Reads every finished trial of the sweep (``SWEEP_DIR/LAUNCH-N/trial.json`` and the parameters Optuna
+gave it, ``.hydra/overrides.yaml`` beside it; all launches of a continued study) and writes one row
+per trial (its parameters, score, min-energy optimal and reached counts per map, first successes),
+the best trial, and per parameter value the trials that had it and their best and mean score (the
+sensitivity a search this small can show). A trial still running (no ``trial.json``) is listed as such, never scored.
 """
 
 from __future__ import annotations
@@ -21,16 +21,26 @@ from pathlib import Path
 import yaml
 
 
-def read_trials(sweep: Path) -> tuple[list[dict], list[int]]:
-    """The finished trials (in trial order) and the numbers of the unfinished ones."""
+def trial_order(d: Path) -> tuple[str, int] | None:
+    """A trial directory's place in the study: ``LAUNCH-N`` (conf/search.yaml's subdir: the launch's
+    time, the job's number in it) or a bare ``N`` (the sweeper's default, sorted first); None for a
+    directory that is not a trial's."""
+    launch, _, num = d.name.rpartition("-")
+    return (launch, int(num)) if num.isdigit() and (d / ".hydra" / "overrides.yaml").is_file() else None
+
+
+def read_trials(sweep: Path) -> tuple[list[dict], list[str]]:
+    """The finished trials, numbered in the order they ran across the study's launches, and the
+    directories of the unfinished ones."""
     trials, running = [], []
-    for d in sorted((p for p in sweep.iterdir() if p.is_dir() and p.name.isdigit()), key=lambda p: int(p.name)):
+    for d in sorted((p for p in sweep.iterdir() if p.is_dir() and trial_order(p)), key=trial_order):
         overrides = yaml.safe_load((d / ".hydra" / "overrides.yaml").read_text())
         params = dict(o.split("=", 1) for o in overrides)
         if not (d / "trial.json").is_file():
-            running.append(int(d.name))
+            running.append(d.name)
             continue
-        trials.append({"number": int(d.name), "params": params, **json.loads((d / "trial.json").read_text())})
+        trials.append({"number": len(trials), "dir": d.name, "params": params,
+                       **json.loads((d / "trial.json").read_text())})
     return trials, running
 
 
@@ -89,14 +99,15 @@ def report(sweep: Path, command: str, commit: str) -> str:
            f"{', '.join(maps)} × {trials[0]['frames']:,} frames, trained as one vectorised group "
            "(`hopper_rl.search`); its score is the fraction of its jobs whose final greedy path is min-energy "
            "optimal, plus 1/100 of the fraction that reach the goal (a tie-break). The oracle only scores. "
-           f"Finished trials: {len(trials)}" + (f"; still running or stopped: {', '.join(map(str, running))}"
+           f"Finished trials: {len(trials)}" + (f"; still running or stopped: {', '.join(running)}"
                                                 if running else "") + ".", ""]
-    head = ["trial", *keys, "score"] + [f"{m}: optimal / reached" for m in maps] + [
+    head = ["trial", "directory", *keys, "score"] + [f"{m}: optimal / reached" for m in maps] + [
         f"{m}: first success (frames, per seed)" for m in maps]
     out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for t in trials:
         pm = per_map(t)
-        cells = [str(t["number"]), *(shown(t["params"].get(k, "—")) for k in keys), f"{t['score']:.3f}"]
+        cells = [str(t["number"]), f"`{t['dir']}`", *(shown(t["params"].get(k, "—")) for k in keys),
+                 f"{t['score']:.3f}"]
         cells += [f"{pm[m]['optimal']}/{pm[m]['n']} / {pm[m]['reached']}/{pm[m]['n']}" if m in pm else "—"
                   for m in maps]
         cells += [", ".join("—" if f is None else f"{f:,}" for f in pm[m]["first"]) if m in pm else "—"

@@ -10,7 +10,9 @@ direction: maximize
 study_name: repaired
 n_trials: 24
 n_jobs: 1                # trials one after another: each is already a group of seeds x maps on one core
-storage: null            # sqlite:///search.db to share one study between processes
+storage: null            # sqlite:///search.db to share one study between processes, or to continue it later
+# Continuing a study: the same storage and hydra.sweep.dir, and another sampler.seed (the same seed
+# draws the first launch's start-up parameters again; hopper_rl.search refuses the repeat).
 sampler:
   _target_: optuna.samplers.TPESampler
   seed: 0
