@@ -34,7 +34,8 @@ sys.path.insert(0, "tests")
 from helpers import compose_cfg
 from hopper_rl.train.inputs import prepare
 impl, terrain, seed = sys.argv[1], sys.argv[2], int(sys.argv[3])
-cfg = compose_cfg("agent=tabular", f"terrain={terrain}", f"seed={seed}")
+agent = "fast" if impl == "loop" else "tabular"  # the loop's checkout (7dc2103) predates the rename
+cfg = compose_cfg(f"agent={agent}", f"terrain={terrain}", f"seed={seed}", *sys.argv[4:])
 if impl == "loop":
     from hopper_rl.train.loop import train as run
 else:
@@ -48,9 +49,14 @@ print(json.dumps({"frames": s["frames"], "wall": wall, "optimal": s["optimal"], 
 """
 
 
-def run(src: Path, impl: str, terrain: str, seed: int) -> dict:
-    out = subprocess.run([sys.executable, "-c", RUN, impl, terrain, str(seed)], cwd=src, capture_output=True,
-                         text=True, check=True, env={"PYTHONPATH": str(src), "PATH": "/usr/bin:/bin"})
+# agent=tabular as it was before its value sweeps and aimed exploration (issue 21's sound stop in fewer frames)
+BEFORE = ("agent.explore=uniform", "agent.value_sweeps=0")
+
+
+def run(src: Path, impl: str, terrain: str, seed: int, *overrides: str) -> dict:
+    out = subprocess.run([sys.executable, "-c", RUN, impl, terrain, str(seed), *overrides], cwd=src,
+                         capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": str(src), "PATH": "/usr/bin:/bin"})
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -67,6 +73,7 @@ def main() -> None:
             row = {"terrain": terrain, "seed": seed}
             if args.baseline_src:
                 row["loop"] = run(args.baseline_src, "loop", terrain, seed)
+            row["before"] = run(ROOT, "engine", terrain, seed, *BEFORE)
             row["engine"] = run(ROOT, "engine", terrain, seed)
             rows.append(row)
             print(json.dumps(row), flush=True)
@@ -81,22 +88,28 @@ def main() -> None:
         f"{' '.join(map(str, args.seeds))}" + (" --baseline-src <worktree of 7dc2103>`" if args.baseline_src else "`"),
         "",
         "`agent=tabular` (256 rovers, exploring starts, Q table, learning reward, duplicate weights, SGD), "
-        "`eval.stop_rule=fixed_point` (hopper_rl/train/stopping.py). Frames and seconds to the stop.",
+        "`eval.stop_rule=fixed_point` (hopper_rl/train/stopping.py), evaluated every 16 384 frames. Frames and "
+        "seconds to the stop. *Uniform*: the engine with `" + " ".join(BEFORE) + "` (agent=tabular before its "
+        "value sweeps and aimed exploration); *engine*: agent=tabular as it ships (`agent.value_sweeps=10000`, "
+        "`agent.explore=untried`). The loop had neither.",
         "",
-        "| terrain | seed | loop frames | loop s | engine frames | engine s | time ratio | optimal (loop / engine) |",
-        "|---|---:|---:|---:|---:|---:|---:|---|",
+        "| terrain | seed | loop frames | loop s | uniform frames | uniform s | engine frames | engine s | "
+        "frames loop / engine | time loop / engine | optimal (loop / uniform / engine) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
-        e, b = r["engine"], r.get("loop")
+        e, u, b = r["engine"], r["before"], r.get("loop")
         loop_cells = [str(b["frames"]), f"{b['wall']:.1f}"] if b else ["—", "—"]
-        ratio = f"{b['wall'] / e['wall']:.2f}x" if b else "—"
-        optimal = f"{b['optimal']} / {e['optimal']}" if b else f"— / {e['optimal']}"
-        lines.append(f"| {r['terrain']} | {r['seed']} | {' | '.join(loop_cells)} | {e['frames']} | {e['wall']:.1f} | "
-                     f"{ratio} | {optimal} |")
+        ratios = [f"{b['frames'] / e['frames']:.1f}x", f"{b['wall'] / e['wall']:.1f}x"] if b else ["—", "—"]
+        optimal = f"{b['optimal'] if b else '—'} / {u['optimal']} / {e['optimal']}"
+        lines.append(f"| {r['terrain']} | {r['seed']} | {' | '.join(loop_cells)} | {u['frames']} | {u['wall']:.1f} | "
+                     f"{e['frames']} | {e['wall']:.1f} | {' | '.join(ratios)} | {optimal} |")
     if all("loop" in r for r in rows):
         time_ratio = statistics.median(r["loop"]["wall"] / r["engine"]["wall"] for r in rows)
         frame_ratio = statistics.median(r["loop"]["frames"] / r["engine"]["frames"] for r in rows)
-        lines += ["", f"Median time ratio (loop / engine): {time_ratio:.2f}x; median frame ratio: {frame_ratio:.2f}x."]
+        worst = min(r["loop"]["frames"] / r["engine"]["frames"] for r in rows)
+        lines += ["", f"Median ratio loop / engine: frames {frame_ratio:.1f}x (smallest {worst:.1f}x), "
+                  f"time {time_ratio:.1f}x."]
     args.out.write_text("\n".join(lines) + "\n")
     (args.out.with_suffix(".jsonl")).write_text("".join(json.dumps(r) + "\n" for r in rows))
 

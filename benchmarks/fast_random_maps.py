@@ -66,14 +66,20 @@ def run_map(seed: int, rule: str, workdir: Path) -> dict | None:
 def table(rows: list[dict], skipped: int, rule: str, load: str) -> str:
     optimal = sum(r["optimal"] for r in rows)
     stopped = [r for r in rows if r["stopped_early"]]
-    secs = [r["seconds"] for r in rows]
+    secs, frames = [r["seconds"] for r in rows], [r["frames"] for r in rows]
+
+    def p90(values: list) -> float:
+        return sorted(values)[int(0.9 * (len(values) - 1))]
+
     lines = [f"# agent=tabular on {len(rows)} random maps (stop rule `{rule}`)", "",
              f"Command: `python -m benchmarks.fast_random_maps --maps {len(rows)} --rule {rule}`; "
              f"{skipped} generated maps skipped as unreachable. Load while running: {load}.", "",
-             "| maps | min-energy optimal | stopped by its rule | median s | p90 s | max s | steps ratio > 1 |",
-             "|---|---|---|---|---|---|---|",
+             "| maps | min-energy optimal | stopped by its rule | median frames | p90 frames | max frames | median s | "
+             "p90 s | max s | steps ratio > 1 |",
+             "|---|---|---|---|---|---|---|---|---|---|",
              f"| {len(rows)} | {optimal} ({100 * optimal / max(1, len(rows)):.1f} %) | {len(stopped)} | "
-             f"{statistics.median(secs):.1f} | {sorted(secs)[int(0.9 * (len(secs) - 1))]:.1f} | {max(secs):.1f} | "
+             f"{statistics.median(frames):,.0f} | {p90(frames):,} | {max(frames):,} | "
+             f"{statistics.median(secs):.1f} | {p90(secs):.1f} | {max(secs):.1f} | "
              f"{sum(1 for r in rows if r['steps_ratio'] and r['steps_ratio'] > 1)} |", "",
              "Not optimal:", ""]
     bad = [r for r in rows if not r["optimal"]]

@@ -41,6 +41,7 @@ GROUP = "hopper_schema"
 # (tests/test_run.py checks that they agree).
 START_MODES = ("fixed", "random")  # hopper_env.START_MODES
 REPLAY_KINDS = ("uniform", "prioritized")  # agents.replay.make_replay
+EXPLORE = ("uniform", "untried")  # agent.explore, read by hopper_rl.train.engine
 STOP_RULES = ("stable", "fixed_point")  # eval.stop_rule, read by hopper_rl.train.loop.should_stop
 OPTIMIZER_NAMES = ("adam", "rmsprop", "rmsprop_tf1", "sgd")  # agents.loss.OPTIMIZERS
 ACTIVATION_NAMES = ("elu", "relu", "tanh")  # agents.networks.ACTIVATIONS
@@ -349,6 +350,8 @@ class TabularAgent:  # agent=tabular; the DQN family adds its network's keys (DQ
     target_update_interval: int = MISSING
     learning_starts: int = MISSING
     updates_per_batch: int = MISSING
+    value_sweeps: int = MISSING  # Bellman backups of a Q table over the tried moves at each evaluation (0: none)
+    explore: str = MISSING  # uniform | untried (random moves and exploring starts aim at moves not tried yet)
     learning_reward: LearningReward | None = MISSING
     torchrl: AgentTorchRL = field(default_factory=AgentTorchRL)
 
@@ -380,6 +383,12 @@ def check_agent(cfg: DictConfig) -> None:
              f"agent.learn_every must be >= 1, got {_get(cfg, 'agent.learn_every')}")
     _require(_get(cfg, "agent.prefill_frames") is None or _integer(cfg, "agent.prefill_frames") >= 0,
              f"agent.prefill_frames must be >= 0, got {_get(cfg, 'agent.prefill_frames')}")
+    sweeps = _get(cfg, "agent.value_sweeps")
+    _require(sweeps is None or _integer(cfg, "agent.value_sweeps") >= 0,
+             f"agent.value_sweeps must be >= 0, got {sweeps}")
+    _require(not sweeps or bool(_get(cfg, "agent.table")),
+             "agent.value_sweeps backs up a Q table: it needs agent.table=true (a network has no table to sweep)")
+    _one_of(cfg, "agent.explore", EXPLORE, optional=True)
     _one_of(cfg, "agent.eps_anneal_per", EPS_ANNEAL_PER, optional=True)
     _require(_integer(cfg, "agent.target_update_interval") >= 1, "agent.target_update_interval must be >= 1")
     _require(0 < gamma <= 1, f"agent.gamma must be in (0, 1], got {gamma}")

@@ -40,7 +40,7 @@ VECTORIZED = [*TINY, "collector.total_frames=1500", "eval.every_frames=500", "ag
 # memory (a TensorDict), prioritized replay's segment trees and Eq. 17's own, the last greedy
 # evaluation and fixed-point check (dataclasses)
 RESUMABLE = [*FAST, "replay=prioritized", "replay.sampling=segments", "eval.stop_rule=fixed_point",
-             "checkpoint.every_frames=800"]
+             "checkpoint.every_frames=256", "eval.every_frames=128"]
 PLAIN = (dict, OrderedDict, list, tuple, str, int, float, bool, type(None), torch.Tensor)
 
 

@@ -143,7 +143,9 @@ def test_several_rovers_and_steps_per_batch_count_frames_and_updates_exactly(tmp
 def test_a_stopped_agent_leaves_its_companions_results_unchanged(tmp_path):
     # eval.stop_when_stable per agent in a group: agent 0's results are bit-identical whether its
     # companion (another seed) stops early or not at all, and a stopped agent's outputs end at its stop.
-    over = (*FAST, "eval.stop_rule=stable", "eval.stop_when_stable=2", "eval.every_frames=512",
+    # agent=tabular before its sweeps and aimed exploration, which stop all four agents at one evaluation
+    over = (*FAST, "agent.explore=uniform", "agent.value_sweeps=0", "eval.stop_rule=stable", "eval.stop_when_stable=2",
+            "eval.every_frames=512",
             "collector.total_frames=30720")
     first = _results(_jobs(tmp_path / "a", [0, 1], *over))
     second = _results(_jobs(tmp_path / "b", [0, 4], *over))
@@ -175,7 +177,9 @@ def test_a_group_with_a_stopped_agent_resumes_the_rest(tmp_path, monkeypatch):
 
     from hopper_rl.train import engine
 
-    over = (*FAST, "eval.stop_rule=stable", "eval.stop_when_stable=2", "eval.every_frames=512",
+    # agent=tabular before its sweeps and aimed exploration, which stop all four agents at one evaluation
+    over = (*FAST, "agent.explore=uniform", "agent.value_sweeps=0", "eval.stop_rule=stable", "eval.stop_when_stable=2",
+            "eval.every_frames=512",
             "collector.total_frames=30720", "checkpoint.every_frames=1024")
     kept: dict = {}
     original = engine._GroupRun.checkpoint
@@ -207,3 +211,53 @@ def test_a_group_with_a_stopped_agent_resumes_the_rest(tmp_path, monkeypatch):
     for s in rest:
         assert s["resumes"] == 1 and (s["frames"] == 30720 or s["stopped_early"])
         assert s["frames"] > min(kept.values())
+
+
+def test_aimed_exploration_picks_untried_actions_uniformly_and_falls_back_to_any():
+    from hopper_rl.train.engine import aimed_actions, uniform_actions
+
+    untried = torch.tensor([[[False, True, False, True],     # two untried: 1 and 3
+                             [False, False, False, False],   # none: the uniform move
+                             [False, False, True, False]]])  # one: always it
+    grid = torch.linspace(0, 0.999, 8)
+    for u in grid:
+        uniform = torch.full((1, 3), float(u))
+        got = aimed_actions(untried, uniform, uniform_actions(uniform))[0].tolist()
+        assert got == [1 if u < 0.5 else 3, int(uniform_actions(uniform)[0, 1]), 2]
+
+
+def test_aimed_starts_pick_only_wanted_cells_and_never_the_goal(tmp_path):
+    jobs = _jobs(tmp_path, [0, 1], "env.start_mode=random", "env.num_envs=64")
+    rovers = Rovers(jobs)
+    cells = int(rovers.sizes[0])
+    goal = int(rovers.goal_local[0, 0])
+    uniform = torch.rand(2, 64, generator=torch.Generator().manual_seed(0))
+    wanted = torch.zeros(2 * cells, dtype=torch.bool)
+    wanted[[3, goal, cells + 7, cells + 11]] = True  # agent 0: cell 3 (and its goal); agent 1: 7 and 11
+    starts = rovers.draw_start(uniform, wanted)
+    assert set(starts[0].tolist()) == {3}
+    assert set(starts[1].tolist()) == {cells + 7, cells + 11}  # both drawn, from agent 1's own cells
+    # an agent with no wanted cell draws as without, and without `wanted` nothing changes
+    wanted[: cells] = False
+    assert torch.equal(rovers.draw_start(uniform, wanted)[0], rovers.draw_start(uniform)[0])
+    fixed = Rovers(_jobs(tmp_path, [0], "env.num_envs=4"))
+    assert torch.equal(fixed.draw_start(uniform[:1, :4], torch.ones(cells, dtype=torch.bool)), fixed.start.expand(1, 4))
+
+
+@pytest.mark.parametrize(("overrides", "says"), [
+    (("agent.value_sweeps=5",), "agent.value_sweeps backs up a Q table: it needs agent.table=true"),
+    (("agent=tabular", "agent.value_sweeps=-1"), "agent.value_sweeps must be >= 0, got -1"),
+    (("agent=tabular", "agent.explore=untired"), "agent.explore"),
+])
+def test_sweeps_and_aimed_exploration_refuse_bad_settings_in_one_line(overrides, says):
+    from hopper_rl.train.inputs import validate
+
+    with pytest.raises(HopperError, match=says) as err:
+        validate(compose_cfg(*TINY, *overrides))
+    assert "\n" not in str(err.value)
+
+
+def test_value_sweeps_need_deterministic_moves(tmp_path):
+    cfg = compose_cfg(*TINY, "agent=tabular", "eval.stop_rule=stable", "env.slip=0.1")
+    with pytest.raises(HopperError, match=r"agent.value_sweeps needs deterministic moves \(env.slip=0\)"):
+        train(cfg, tmp_path / "slip", "slip", prepare(cfg))

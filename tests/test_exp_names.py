@@ -26,7 +26,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # Keys added after the snapshot (issue 22 §2: the DQN tutorial's readings), at the values that keep
 # every earlier config's behaviour: a name typed before composes to its old config plus these.
-ADDED_DQN = {"weight_init": "torch", "terminal_mask": True, "prefill_frames": 0}
+ADDED_DQN = {"weight_init": "torch", "terminal_mask": True, "prefill_frames": 0, "value_sweeps": 0,
+             "explore": "uniform"}
+# the tabular agent's sound stop made fast (issue 21): value sweeps over its tried moves and
+# exploration aimed at untried ones, new defaults of agent=tabular (its runs change; nothing else's)
+ADDED_TABULAR = {"value_sweeps": 10000, "explore": "untried"}
 ADDED_PER = {"priority_clip": None, "beta_increment": None, "new_priority": "seen"}
 
 
@@ -36,6 +40,8 @@ def _expected(command: tuple[str, ...]) -> dict:
     agent["name"] = RENAMED_AGENTS.get(agent["name"], agent["name"])
     if "learn_every" in agent:  # the DQN family (the tabular agent has no network to initialise)
         agent.update(ADDED_DQN)
+    else:
+        agent.update(ADDED_TABULAR)
     if expected["replay"]["kind"] == "prioritized":
         expected["replay"].update(ADDED_PER)
     agent["torchrl"]["optimizer"]["rmsprop_tf1"] = {"_target_": "hopper_rl.agents.tf1_rmsprop.TF1RMSprop",

@@ -374,7 +374,11 @@ COMBOS = [(a, r) for a in ("dqn", "double", "dueling", "double_dueling", "tabula
 
 @pytest.mark.parametrize("agent,replay", COMBOS)
 def test_same_config_and_seed_same_summary(tmp_path, agent, replay):
-    args = [f"agent={agent}", f"replay={replay}", *TINY, *(FAST_SMALL if agent == "tabular" else PAPER_SMALL)]
+    # the tabular agent evaluated late enough that it has learned before its rule can stop it (its
+    # value sweeps and aimed exploration can settle the tiny map at the first evaluation, before
+    # the memory holds a minibatch)
+    small = [*FAST_SMALL, "eval.every_frames=1600"] if agent == "tabular" else PAPER_SMALL
+    args = [f"agent={agent}", f"replay={replay}", *TINY, *small]
     cfg = compose_cfg(*args)
     assert cfg.replay.kind == replay and cfg.agent.name == agent
     a, b = train(cfg, tmp_path / "a"), train(cfg, tmp_path / "b")

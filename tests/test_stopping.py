@@ -176,3 +176,27 @@ def test_best_returns_over_tried_moves():
     assert g[index((2, 1))] == pytest.approx(-3.06)
     assert g[index((1, 0))] == pytest.approx(-4.06)  # the cliff top, by a hop from (1,1)
     assert g[index(GOAL)] == -float("inf")  # only terminal moves enter the goal
+
+
+def test_value_sweeps_reach_the_optimal_q_on_tried_moves_and_leave_untried_ones():
+    t = table()
+    model = full_model(t)
+    model.tried[index((2, 1)), 1] = False  # one move never tried: its value must stay where it was
+    q = torch.full((6, 4), -1000.0, dtype=torch.float64)
+    sweeps = model.sweep(q, 1.0, 1000)
+    # the optimum of the known MDP: Q* of the map with that move removed (computed here, independently)
+    known = t.reward.copy(), t.next_state.copy(), t.terminal.copy()
+    expected = np.full(t.reward.shape, -1000.0)
+    for _ in range(100):
+        v = expected.max(-1)
+        new = np.where(model.tried.numpy(), known[0] + (~known[2]) * v[known[1]], expected)
+        if np.array_equal(new, expected):
+            break
+        expected = new
+    assert torch.equal(q, torch.as_tensor(expected)) and q[index((2, 1)), 1] == -1000.0
+    assert q[index(START)].max() == pytest.approx(-0.02 - 2.02 - 1.02 - 0.02)  # the route by hand, above
+    assert 0 < sweeps < 1000 and model.sweep(q, 1.0, 1000) == 0  # converged: another sweep changes nothing
+    # at most max_sweeps backups: one sweep from the pessimistic start only reaches the goal's neighbours
+    one = torch.full((6, 4), -1000.0, dtype=torch.float64)
+    assert model.sweep(one, 1.0, 1) == 1 and one[index(START)].max() < -100
+    assert model.check(q, 1.0, index(START)).residual == pytest.approx(0.0, abs=1e-12)

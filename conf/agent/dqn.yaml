@@ -32,6 +32,8 @@ prefill_frames: 0         # before frame 0: this many uniform-random moves store
 learn_every: 1            # learning steps only on every n-th frame after learning_starts (the DQN tutorial: 5)
 eps_anneal_per: update    # update: ε steps once per learning step (eps_anneal_steps counts updates) | frame: once per frame after learning_starts
 updates_per_batch: 1      # learning steps per collected batch (batch = env.num_envs frames)
+value_sweeps: 0           # with a Q table (agent.table): Bellman backups over the moves tried so far at each evaluation, up to this many (0: none)
+explore: uniform          # uniform: random moves uniform over the 4 | untried: random moves, and exploring starts (env.start_mode=random), pick moves and cells not tried yet first
 # The reward the agent learns from; null: the environment's reward (the paper). Metrics, the
 # greedy path's score and the oracle always use the environment's reward (env.reward).
 learning_reward: null

@@ -32,6 +32,8 @@ eps_anneal_steps: 500
 target_update_interval: 2
 learning_starts: 1000
 updates_per_batch: 8
+value_sweeps: 10000      # at each evaluation, Bellman backups of the table over the moves tried so far until they change nothing (at most this many) ...
+explore: untried         # ... and exploration aimed at untried moves: random moves pick a cell's untried actions first, exploring starts cells with untried actions
 learning_reward:         # per move: move_scale * env move reward - step_cost; goal/hazard as given
   move_scale: 20.0        # a roll costs 1, a hop 2 ...
   step_cost: 0.02         # ... and every step 0.02: fewer steps win only among equal energies

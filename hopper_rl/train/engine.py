@@ -242,6 +242,18 @@ def uniform_actions(uniform: torch.Tensor) -> torch.Tensor:
     return (uniform * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
 
 
+def aimed_actions(untried: torch.Tensor, uniform: torch.Tensor, uniform_action: torch.Tensor) -> torch.Tensor:
+    """Random moves aimed at untried ones (``agent.explore=untried``): from the same draw ``uniform
+    [K, N]`` that gave ``uniform_action``, an action uniform over the rover's untried actions
+    (``untried [K, N, 4]``) where it has any, else ``uniform_action``. Count-based exploration in its
+    simplest form: with uniform moves an exploring-starts agent spends most of its frames waiting
+    for the last few untried moves of rarely visited cells (benchmarks/results/fast_engine.md)."""
+    count = untried.sum(-1)
+    nth = (uniform * count).long().clamp_(max=(count - 1).clamp(min=0))  # which untried one
+    chosen = (untried.cumsum(-1) > nth.unsqueeze(-1)).int().argmax(-1)  # its action
+    return torch.where(count > 0, chosen, uniform_action)
+
+
 class Rovers:
     """``env.num_envs`` rovers (N) per agent, each agent's on its own job's map: the jobs' transition
     tables concatenated (agent k's cells offset by the cells before it), so one gather steps every
@@ -273,6 +285,11 @@ class Rovers:
         goal = [e.terrain.index(e.terrain.goal) for e in self.envs]
         self.pool_size = (sizes - 1)[:, None]  # random starts: any cell but the goal
         self.goal_local = torch.tensor(goal)[:, None]
+        # each agent's cells as global indices, padded to the largest map ([K, rows]), and which of
+        # them a random start may pick (agent.explore=untried's starts)
+        local = torch.arange(int(sizes.max()))[None, :]
+        self.cells_padded = (local + self.offset[:, None]).clamp(max=int(sizes.sum()) - 1)
+        self.start_pool = (local < sizes[:, None]) & (local != self.goal_local)
         self.max_steps = torch.tensor([e.max_steps for e in self.envs])[:, None]
         self.slip = torch.tensor([e.slip for e in self.envs], dtype=torch.float64)[:, None]
         self.slips = bool((self.slip > 0).any())
@@ -287,16 +304,26 @@ class Rovers:
         """The observations ``[K, N, D]`` of cells ``[K, N]``."""
         return self.obs.index_select(0, cells.reshape(-1)).view(*cells.shape, self.obs.shape[1])
 
-    def draw_start(self, uniform: torch.Tensor) -> torch.Tensor:
-        """Start cells (global indices) from ``uniform [K, N]``: fixed, or uniform over all cells but the goal."""
+    def draw_start(self, uniform: torch.Tensor, wanted: torch.Tensor | None = None) -> torch.Tensor:
+        """Start cells (global indices) from ``uniform [K, N]``: fixed, or uniform over all cells but
+        the goal; with ``wanted`` ([all cells] bool), uniform over the wanted ones where an agent has any."""
         pick = (uniform * self.pool_size).long().clamp_(max=self.pool_size - 1)
         pick = pick + (pick >= self.goal_local).long()  # skip the goal
-        return torch.where(self.random_start, pick + self.offset[:, None], self.start)
+        start = torch.where(self.random_start, pick + self.offset[:, None], self.start)
+        if wanted is None:
+            return start
+        cum = (wanted[self.cells_padded] & self.start_pool).cumsum(1)  # [K, rows]
+        count = cum[:, -1:]
+        nth = (uniform * count).long().clamp_(max=(count - 1).clamp(min=0)) + 1  # the nth wanted cell
+        chosen = self.cells_padded.gather(1, torch.searchsorted(cum, nth).clamp_(max=cum.shape[1] - 1))
+        return torch.where(self.random_start & (count > 0), chosen, start)
 
-    def restart(self, nxt: torch.Tensor, done: torch.Tensor, uniform: torch.Tensor) -> None:
+    def restart(self, nxt: torch.Tensor, done: torch.Tensor, uniform: torch.Tensor,
+                wanted: torch.Tensor | None = None) -> None:
         """After a step: the rovers whose episode ended (``done``) at new start cells (drawn from
-        ``uniform [K, N]``) with their step counts at 0, the others at ``nxt``."""
-        self.state = torch.where(done, self.draw_start(uniform), nxt)
+        ``uniform [K, N]``, among ``wanted`` cells: :meth:`draw_start`) with their step counts at 0,
+        the others at ``nxt``."""
+        self.state = torch.where(done, self.draw_start(uniform, wanted), nxt)
         self.steps = torch.where(done, 0, self.steps)
 
     def executed(self, action: torch.Tensor, uniform: torch.Tensor) -> torch.Tensor:
@@ -638,12 +665,18 @@ class _GroupRun:
         self.recording = any(str(j.cfg.record.mode).lower() != "off" for j in jobs)
         self.agents = torch.arange(self.k)
         # eval.stop_rule=fixed_point: the moves each agent has tried (flat over the group's tables);
-        # their outcomes are the maps' own (deterministic moves), so this mask is the whole model
+        # their outcomes are the maps' own (deterministic moves), so this mask is the whole model.
+        # agent.value_sweeps: Bellman backups of each Q table over those moves at every evaluation;
+        # agent.explore=untried: random moves pick among a cell's untried ones first
+        self.sweeps = int(cfg.agent.get("value_sweeps", 0) or 0)
+        self.explore_untried = str(cfg.agent.get("explore", "uniform")) == "untried"
         self.tried: torch.Tensor | None = None
-        if self.stop_rule == "fixed_point":
+        if self.stop_rule == "fixed_point" or self.sweeps or self.explore_untried:
             self.tried = torch.zeros(rovers.flat_next.numel(), dtype=torch.bool)
+        if self.stop_rule == "fixed_point" or self.sweeps:
             if rovers.slips:
-                raise HopperError("eval.stop_rule=fixed_point needs deterministic moves (env.slip=0)")
+                what = "eval.stop_rule=fixed_point" if self.stop_rule == "fixed_point" else "agent.value_sweeps"
+                raise HopperError(f"{what} needs deterministic moves (env.slip=0)")
             gamma = learners.gamma
             self.upper = [untried_bound(e.rewards, j.cfg.agent, e.terrain, gamma) for e, j in zip(rovers.envs, jobs,
                                                                                                     strict=True)]
@@ -752,6 +785,10 @@ class _GroupRun:
         """The random actions ``[..., K, N]`` a block of draws gives (its second group of N columns)."""
         return uniform_actions(block[..., self.n: 2 * self.n])
 
+    def untried_actions(self, uniform: torch.Tensor, uniform_action: torch.Tensor) -> torch.Tensor:
+        """``agent.explore=untried``: each rover's random move (:func:`aimed_actions`) at its cell."""
+        return aimed_actions(~self.tried.view(-1, NUM_ACTIONS)[self.rovers.state], uniform, uniform_action)
+
     def draws(self) -> tuple[torch.Tensor, torch.Tensor]:
         """This step's uniform draws ``[K, columns]``, each row from its own agent's generator, and
         the random actions ``[K, N]`` they give (converted a block at a time)."""
@@ -799,6 +836,8 @@ class _GroupRun:
         while (self.frames < self.total and self.running()
                and not (self.stop.requested and steps % self.batch_steps == 0)):
             u, random_action = self.draws()
+            if self.explore_untried:
+                random_action = self.untried_actions(u[:, n: 2 * n], random_action)
             action = ln.act(obs, u[:, :n], random_action)
             slips = u[:, self.slip_column:].reshape(self.k, n, 2) if rv.slips else None
             nxt, reward, _, success, done, moves = rv.step(action, slips)
@@ -825,7 +864,8 @@ class _GroupRun:
             if y is None:  # with several frames per batch: the TD targets before this batch's updates
                 y = ln.td_target(stored_reward, next_obs, discount)
             if self.track(reward, y, nxt, success, done):  # an episode ended: new start cells there
-                rv.restart(nxt, done, u[:, 2 * n: 3 * n])
+                wanted = ~self.tried.view(-1, NUM_ACTIONS).all(-1) if self.explore_untried else None
+                rv.restart(nxt, done, u[:, 2 * n: 3 * n], wanted)
                 obs = rv.observe(rv.state)
                 if self.recording:
                     self.history[0] = torch.where(done[:, 0], rv.state[:, 0] - rv.offset, self.history[0])
@@ -884,7 +924,12 @@ class _GroupRun:
     @torch.no_grad()
     def evaluate(self) -> None:
         """Every running agent's greedy path from one forward pass over all agents' observation
-        tables; then each agent's stopping rule."""
+        tables (after ``agent.value_sweeps``' backups of the Q tables); then each agent's stopping rule."""
+        if self.sweeps:
+            tables = self.learners.net.table()  # [K, rows, 4], a view of the parameter
+            for k, log in enumerate(self.logs):
+                if log.summary is None:
+                    self.models[k].sweep(tables[k, : self.models[k].cells], self.learners.gamma, self.sweeps)
         q_all = self.learners.net(self.rovers.eval_obs)
         seconds = round(time.perf_counter() - self.t0, 3)
         for k, log in enumerate(self.logs):

@@ -178,6 +178,23 @@ class TransitionModel:
         return FixedPointCheck(covered=n_open == 0 and path_known, residual=residual,
                                reachable_cells=int(cells.sum()), untried=int(untried.sum()), open=n_open)
 
+    @torch.no_grad()
+    def sweep(self, q: torch.Tensor, gamma: float, max_sweeps: int) -> int:
+        """Bellman optimality backups of the Q table ``q`` ([cells, actions], in place) over the
+        tried moves, ``Q(s,a) <- r + γ (1 − terminated) max_a' Q(s',a')``, until a sweep changes
+        nothing or after ``max_sweeps``; untried moves keep their values. Returns the sweeps that
+        changed something. (agent.value_sweeps: value iteration over what the rovers have tried,
+        so that values reach the start as soon as a route has been walked, not only after TD
+        updates have carried them back one sampled move at a time.)"""
+        reward = self.reward.to(q.dtype)
+        live = (~self.terminated).to(q.dtype) * gamma
+        for done in range(max_sweeps):
+            new = torch.where(self.tried, reward + live * q.max(-1).values[self.next_state], q)
+            if torch.equal(new, q):
+                return done
+            q.copy_(new)
+        return max_sweeps
+
     def state_dict(self) -> dict[str, Any]:
         return {"tried": self.tried.clone(), "next_state": self.next_state.clone(), "reward": self.reward.clone(),
                 "terminated": self.terminated.clone(), "contradictions": self.contradictions}
