@@ -19,7 +19,7 @@ import re
 import numpy as np
 import pytest
 import torch
-from helpers import compose_cfg
+from helpers import TINY, compose_cfg
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.data import Categorical
@@ -34,7 +34,8 @@ from hopper_rl.env.rules import Rewards
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain import Terrain
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
-from hopper_rl.train.metrics import Convergence, EpisodeTracker
+from hopper_rl.train.inputs import prepare
+from hopper_rl.train.metrics import Convergence
 
 SPEC = Categorical(4, shape=(), dtype=torch.int64)
 
@@ -164,9 +165,14 @@ def test_td_targets_of_a_hand_built_episode(double, engine):
     assert float(out["loss"]) == pytest.approx(sum(expected) / 4)
 
 
-def test_accumulated_qtarget_of_hand_built_episodes():
-    # Two rovers, three steps. Rover 0 runs the truncated episode (rows 1-3); rover 1 runs the
-    # terminated one (row 4) and then starts rows 1-2 of a new episode that is still running.
+def test_accumulated_qtarget_of_hand_built_episodes(tmp_path):
+    # Two rovers, three steps, through the engine's own episode bookkeeping (_GroupRun.track, as its
+    # loop calls it). Rover 0 runs the truncated episode (rows 1-3); rover 1 runs the terminated one
+    # (row 4) and then starts rows 1-2 of a new episode that is still running.
+    from hopper_rl.train import engine
+    from hopper_rl.train.interrupt import StopOnSignal
+    from hopper_rl.train.metrics import read_episode_rows
+
     qnet, loss, _ = _table_loss(double=False, engine=True)
     b = _transitions()
     order = torch.tensor([[0, 1, 2], [3, 0, 1]])
@@ -175,34 +181,50 @@ def test_accumulated_qtarget_of_hand_built_episodes():
     assert y.tolist() == [[3.0, 1.0, -1.0], [-4.0, 3.0, 1.0]]
     done = torch.tensor([[False, False, True], [True, False, False]])
     success = torch.tensor([[False, False, False], [True, False, False]])
-    tracker = EpisodeTracker(2, start_cell=(0, 0))
-    rows = tracker.update(reward, done, success, y, [[1, 0], [2, 0], [3, 0]], [2, 4, 6], 1.23456, 0.25,
-                          loss_sum=6.0, loss_count=3)
-    assert [{k: v for k, v in r.items() if k != "_trajectory"} for r in rows] == [
-        {"episode": 1, "frames": 2, "seconds": 1.235, "steps": 1, "return": -4.0, "success": 1, "epsilon": 0.25,
-         "loss": 2.0, "qtarget": -4.0},
-        {"episode": 2, "frames": 6, "seconds": 1.235, "steps": 3, "return": -6.0, "success": 0, "epsilon": 0.25,
-         "loss": 2.0, "qtarget": 3.0}]
-    assert rows[1]["_trajectory"] == [(0, 0), (1, 0), (2, 0), (3, 0)] and "_trajectory" not in rows[0]
-    assert tracker.finished_trajectory == [(0, 0), (1, 0), (2, 0), (3, 0)]  # rover 0's, for the recorder
-    assert tracker.trajectory == [(0, 0)]  # and its next episode starts at the start cell
+
+    cfg = compose_cfg(*TINY, "env.num_envs=2", "record.mode=off")
+    jobs = [engine.Job(cfg, tmp_path, "hand", prepare(cfg))]
+    rovers = engine.Rovers(jobs)
+    learners = engine.Learners(jobs, rovers)
+    logs = engine._open_logs(jobs)
+    run = engine._GroupRun(jobs, rovers, learners, logs, StopOnSignal())
+    start = rovers.state.clone()
+    learners.eps[:] = 0.25
+
+    def step(t_reward, t_y, t_success, t_done, frames, loss_sum, updates):
+        """One engine step's bookkeeping, as _GroupRun.run does it: count, track, restart the done."""
+        run.frames = frames
+        learners.loss_sum[:], learners.updates = loss_sum, updates
+        rovers.steps += 1
+        nxt = rovers.state + 1  # any next cells: the bookkeeping does not read them
+        if run.track(t_reward[None], t_y[None], nxt, t_success[None], t_done[None]):
+            rovers.restart(nxt, t_done[None], torch.zeros(1, 2))
+        else:
+            rovers.state = nxt
+
+    for t, frames in enumerate([2, 4, 6]):
+        step(reward[:, t], y[:, t], success[:, t], done[:, t], frames, 6.0, 3)
     # rover 1's new episode so far: two steps, return -3, Qtarget 3 + 1; rover 0 starts afresh
-    state = tracker.state_dict()
-    assert state["steps"].tolist() == [0, 2] and state["ret"].tolist() == [0.0, -3.0]
-    assert state["qtarget"].tolist() == [0.0, 4.0]
-    # next batch: rover 1 ends (truncated) after one more step, its loss averaged over the
-    # learning steps since its episode began (mark 6.0 / 3 at the first call)
-    more = tracker.update(torch.tensor([[0.0], [-1.0]]), torch.tensor([[False], [True]]),
-                          torch.tensor([[False], [False]]), torch.tensor([[0.0], [0.5]]), [[4, 0]], [8], 2.0,
-                          0.2, loss_sum=10.0, loss_count=5)
-    assert [(r["episode"], r["steps"], r["return"], r["qtarget"], r["loss"]) for r in more] == [
-        (3, 3, -4.0, 4.5, 2.0)]  # (10 - 6) / (5 - 3)
-    assert tracker.finished_trajectory is None  # rover 0 did not finish in this batch
+    assert rovers.steps[0].tolist() == [0, 2] and run.ret[0].tolist() == [0.0, -3.0]
+    assert run.qtarget[0].tolist() == [0.0, 4.0] and torch.equal(rovers.state[0, 0], start[0, 0])
+    # next: rover 1 ends (truncated) after one more step, its loss averaged over the learning steps
+    # since its episode began (marks 6.0 and 3 when it started)
+    step(torch.tensor([0.0, -1.0]), torch.tensor([0.0, 0.5]), torch.tensor([False, False]),
+         torch.tensor([False, True]), 8, 10.0, 5)
     # an episode with no learning step in it has no loss (NaN), not a division by zero
-    last = tracker.update(torch.tensor([[0.0], [-1.0]]), torch.tensor([[False], [True]]),
-                          torch.tensor([[False], [False]]), torch.tensor([[0.0], [0.0]]), [[4, 0]], [10], 2.5,
-                          0.2, loss_sum=10.0, loss_count=5)
-    assert len(last) == 1 and math.isnan(last[0]["loss"])
+    step(torch.tensor([0.0, -1.0]), torch.tensor([0.0, 0.0]), torch.tensor([False, False]),
+         torch.tensor([False, True]), 10, 10.0, 5)
+    for log in logs:
+        log.close()
+    rows = read_episode_rows(tmp_path / "episodes.csv")
+    assert [{k: v for k, v in r.items() if k != "seconds"} for r in rows[:3]] == [
+        {"episode": 1, "frames": 2, "steps": 1, "return": -4.0, "success": 1, "epsilon": 0.25, "loss": 2.0,
+         "qtarget": -4.0},
+        {"episode": 2, "frames": 6, "steps": 3, "return": -6.0, "success": 0, "epsilon": 0.25, "loss": 2.0,
+         "qtarget": 3.0},
+        {"episode": 3, "frames": 8, "steps": 3, "return": -4.0, "success": 0, "epsilon": 0.25, "loss": 2.0,
+         "qtarget": 4.5}]  # (10 - 6) / (5 - 3)
+    assert len(rows) == 4 and rows[3]["steps"] == 1 and math.isnan(rows[3]["loss"])
 
 
 def test_optimizer_choice_and_refusal():

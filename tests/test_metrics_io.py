@@ -6,13 +6,11 @@ from __future__ import annotations
 import math
 
 import pytest
-import torch
 
 from hopper_rl.train.metrics import (
     EPISODE_FIELDS,
     EVAL_FIELDS,
     CsvLog,
-    EpisodeTracker,
     csv_row_count,
     read_episode_rows,
     read_eval_rows,
@@ -117,18 +115,3 @@ def test_numbers_read_back_as_written(tmp_path):
     assert [type(row[k]) for k in "abcdfg"] == [int, float, float, int, float, float]
 
 
-def test_tracker_state_round_trip():
-    t = EpisodeTracker(2, start_cell=(1, 1))
-    t.update(torch.tensor([[-1.0], [-2.0]]), torch.tensor([[False], [True]]), torch.tensor([[False], [True]]),
-             torch.tensor([[0.5], [1.5]]), [[2, 1]], [2], 0.1, 1.0, loss_sum=3.0, loss_count=2)
-    state = t.state_dict()
-    u = EpisodeTracker(2, start_cell=(1, 1))
-    u.load_state_dict(state)
-    assert u.episodes == 1 and u.trajectory == [(1, 1), (2, 1)]
-    for key in ("ret", "steps", "qtarget", "loss_mark", "count_mark"):
-        assert torch.equal(getattr(u, key), state[key]), key
-    assert u.ret.tolist() == [-1.0, 0.0] and u.loss_mark.tolist() == [0.0, 3.0] and u.count_mark.tolist() == [0, 2]
-    # both go on identically
-    args = (torch.tensor([[-1.0], [0.0]]), torch.tensor([[True], [False]]), torch.tensor([[True], [False]]),
-            torch.tensor([[1.0], [0.0]]), [[3, 1]], [4], 0.2, 0.9)
-    assert t.update(*args, loss_sum=5.0, loss_count=4) == u.update(*args, loss_sum=5.0, loss_count=4)

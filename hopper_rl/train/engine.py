@@ -886,8 +886,8 @@ class _GroupRun:
 
     def track(self, reward: torch.Tensor, y: torch.Tensor, nxt: torch.Tensor, success: torch.Tensor,
               done: torch.Tensor) -> bool:
-        """Running returns and accumulated Qtargets (``[K, N]``); a row per finished episode (as
-        EpisodeTracker: in rover order). Whether any episode ended."""
+        """Running returns and accumulated Qtargets (``[K, N]``); a row per finished episode (in
+        rover order). Whether any episode ended."""
         self.ret += reward
         self.qtarget += y
         rv = self.rovers
@@ -909,7 +909,7 @@ class _GroupRun:
                    "epsilon": float(ln.eps[k]), "loss": float(loss), "qtarget": float(self.qtarget[k, i])}
             if row["success"] and log.first_success is None:
                 log.first_success = {"frames": self.frames, "episode": log.episodes, "seconds": seconds}
-            if self.recording and i == 0:  # the first rover's trajectory (EpisodeTracker's rover 0)
+            if self.recording and i == 0:  # the first rover's trajectory, for the recording
                 cells = self.history[: row["steps"] + 1, k].tolist()
                 row["_trajectory"] = [log.job.inputs.terrain.cell(c) for c in cells]
             rows.setdefault(k, []).append(row)

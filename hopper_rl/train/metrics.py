@@ -15,83 +15,15 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import torch
-
 EPISODE_FIELDS = ["episode", "frames", "seconds", "steps", "return", "success", "epsilon", "loss",
                   "qtarget"]
 EVAL_FIELDS = ["episode", "frames", "seconds", "reached", "energy", "steps", "discounted_return",
                "energy_gap", "value_change", "path"]
-
-
-class EpisodeTracker:
-    """Running return/steps/Qtarget/loss of each of N rovers, emitting a row per finished episode.
-
-    Rover 0's cells are kept too, so a trajectory per episode can be recorded cheaply."""
-
-    def __init__(self, num_envs: int, start_cell: tuple[int, int]) -> None:
-        self.n = num_envs
-        self.ret = torch.zeros(num_envs)
-        self.steps = torch.zeros(num_envs, dtype=torch.int64)
-        self.qtarget = torch.zeros(num_envs)
-        self.loss_mark = torch.zeros(num_envs)  # loss sum when the episode began
-        self.count_mark = torch.zeros(num_envs)
-        self.episodes = 0
-        self.trajectory: list[tuple[int, int]] = [start_cell]
-        self.finished_trajectory: list[tuple[int, int]] | None = None
-        self.start_cell = start_cell
-
-    def update(self, reward: torch.Tensor, done: torch.Tensor, success: torch.Tensor,
-               qtarget: torch.Tensor, next_cell0: list[list[int]], frames_at: list[int],
-               seconds: float, epsilon: float, loss_sum: float, loss_count: int) -> list[dict]:
-        """``reward``/``done``/``success``/``qtarget`` are (N, T); returns the finished episodes."""
-        rows: list[dict] = []
-        self.finished_trajectory = None
-        for t in range(reward.shape[1]):
-            self.ret += reward[:, t]
-            self.qtarget += qtarget[:, t]
-            self.steps += 1
-            self.trajectory.append(tuple(next_cell0[t]))
-            finished = done[:, t].nonzero().flatten().tolist()
-            for i in finished:
-                count = loss_count - self.count_mark[i].item()
-                loss = (loss_sum - self.loss_mark[i].item()) / count if count else math.nan
-                self.episodes += 1
-                rows.append({
-                    "episode": self.episodes, "frames": frames_at[t], "seconds": round(seconds, 3),
-                    "steps": int(self.steps[i]), "return": float(self.ret[i]),
-                    "success": int(success[i, t]), "epsilon": float(epsilon), "loss": float(loss),
-                    "qtarget": float(self.qtarget[i]),
-                })
-                if i == 0:
-                    self.finished_trajectory = self.trajectory
-                    rows[-1]["_trajectory"] = self.trajectory
-                    self.trajectory = [self.start_cell]
-            if finished:
-                idx = torch.tensor(finished)
-                self.ret[idx] = 0.0
-                self.qtarget[idx] = 0.0
-                self.steps[idx] = 0
-                self.loss_mark[idx] = loss_sum
-                self.count_mark[idx] = loss_count
-        return rows
-
-    def state_dict(self) -> dict[str, Any]:
-        """The rovers' running episodes, so a resumed run finishes them as if never stopped."""
-        return {"ret": self.ret.clone(), "steps": self.steps.clone(), "qtarget": self.qtarget.clone(),
-                "loss_mark": self.loss_mark.clone(), "count_mark": self.count_mark.clone(),
-                "episodes": self.episodes, "trajectory": list(self.trajectory)}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        for key in ("ret", "steps", "qtarget", "loss_mark", "count_mark"):
-            getattr(self, key).copy_(state[key])
-        self.episodes = int(state["episodes"])
-        self.trajectory = list(state["trajectory"])
 
 
 @dataclass
@@ -181,7 +113,7 @@ def _number(text: str) -> float | int | None:
 
 
 def read_episode_rows(path: Path) -> list[dict]:
-    """episodes.csv back as the rows :class:`EpisodeTracker` emitted (numbers, not strings)."""
+    """episodes.csv back as the rows the engine wrote (numbers, not strings)."""
     with path.open(newline="") as f:
         return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
