@@ -242,16 +242,24 @@ def uniform_actions(uniform: torch.Tensor) -> torch.Tensor:
     return (uniform * NUM_ACTIONS).long().clamp_(max=NUM_ACTIONS - 1)
 
 
+def uniform_among(mask: torch.Tensor, uniform: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """For draws ``uniform [..., D]`` in [0, 1): indices uniform over the True entries of the last
+    dimension of ``mask [..., M]`` (one per draw; 0 where a row has none), and each row's count of
+    True entries ``[..., 1]``."""
+    cum = mask.cumsum(-1)
+    count = cum[..., -1:]
+    nth = (uniform * count).long().clamp_(max=(count - 1).clamp(min=0)) + 1  # the nth True entry, from 1
+    return torch.searchsorted(cum, nth).clamp_(max=mask.shape[-1] - 1), count
+
+
 def aimed_actions(untried: torch.Tensor, uniform: torch.Tensor, uniform_action: torch.Tensor) -> torch.Tensor:
     """Random moves aimed at untried ones (``agent.explore=untried``): from the same draw ``uniform
     [K, N]`` that gave ``uniform_action``, an action uniform over the rover's untried actions
     (``untried [K, N, 4]``) where it has any, else ``uniform_action``. Count-based exploration in its
     simplest form: with uniform moves an exploring-starts agent spends most of its frames waiting
     for the last few untried moves of rarely visited cells (benchmarks/results/fast_engine.md)."""
-    count = untried.sum(-1)
-    nth = (uniform * count).long().clamp_(max=(count - 1).clamp(min=0))  # which untried one
-    chosen = (untried.cumsum(-1) > nth.unsqueeze(-1)).int().argmax(-1)  # its action
-    return torch.where(count > 0, chosen, uniform_action)
+    chosen, count = uniform_among(untried, uniform.unsqueeze(-1))
+    return torch.where(count[..., 0] > 0, chosen[..., 0], uniform_action)
 
 
 class Rovers:
@@ -312,11 +320,8 @@ class Rovers:
         start = torch.where(self.random_start, pick + self.offset[:, None], self.start)
         if wanted is None:
             return start
-        cum = (wanted[self.cells_padded] & self.start_pool).cumsum(1)  # [K, rows]
-        count = cum[:, -1:]
-        nth = (uniform * count).long().clamp_(max=(count - 1).clamp(min=0)) + 1  # the nth wanted cell
-        chosen = self.cells_padded.gather(1, torch.searchsorted(cum, nth).clamp_(max=cum.shape[1] - 1))
-        return torch.where(self.random_start & (count > 0), chosen, start)
+        nth, count = uniform_among(wanted[self.cells_padded] & self.start_pool, uniform)  # [K, N], [K, 1]
+        return torch.where(self.random_start & (count > 0), self.cells_padded.gather(1, nth), start)
 
     def restart(self, nxt: torch.Tensor, done: torch.Tensor, uniform: torch.Tensor,
                 wanted: torch.Tensor | None = None) -> None:
@@ -670,10 +675,11 @@ class _GroupRun:
         # agent.explore=untried: random moves pick among a cell's untried ones first
         self.sweeps = int(cfg.agent.get("value_sweeps", 0) or 0)
         self.explore_untried = str(cfg.agent.get("explore", "uniform")) == "untried"
+        needs_model = self.stop_rule == "fixed_point" or bool(self.sweeps)  # the tried moves' outcomes too
         self.tried: torch.Tensor | None = None
-        if self.stop_rule == "fixed_point" or self.sweeps or self.explore_untried:
+        if needs_model or self.explore_untried:
             self.tried = torch.zeros(rovers.flat_next.numel(), dtype=torch.bool)
-        if self.stop_rule == "fixed_point" or self.sweeps:
+        if needs_model:
             if rovers.slips:
                 what = "eval.stop_rule=fixed_point" if self.stop_rule == "fixed_point" else "agent.value_sweeps"
                 raise HopperError(f"{what} needs deterministic moves (env.slip=0)")

@@ -172,11 +172,17 @@ class TransitionModel:
         on_path, path_known = self.greedy_pairs(q, start)
         open_pairs = (untried & hope) | (on_path & ~self.tried)
         relevant = (tried & hope) | (on_path & self.tried)
-        target = self.reward + gamma * (~self.terminated).double() * v[self.next_state]
+        target = self.backup(q, gamma)
         residual = float((q - target).abs()[relevant].max()) if bool(relevant.any()) else float("inf")
         n_open = int(open_pairs.sum())
         return FixedPointCheck(covered=n_open == 0 and path_known, residual=residual,
                                reachable_cells=int(cells.sum()), untried=int(untried.sum()), open=n_open)
+
+    def backup(self, q: torch.Tensor, gamma: float) -> torch.Tensor:
+        """The Bellman optimality backup of ``q`` ([cells, actions]) through the known outcomes,
+        ``r + γ (1 − terminated) max_a' q(s', a')`` for every (cell, action), in ``q``'s dtype."""
+        live = (~self.terminated).to(q.dtype) * gamma
+        return self.reward.to(q.dtype) + live * q.max(-1).values[self.next_state]
 
     @torch.no_grad()
     def sweep(self, q: torch.Tensor, gamma: float, max_sweeps: int) -> int:
@@ -186,10 +192,8 @@ class TransitionModel:
         changed something. (agent.value_sweeps: value iteration over what the rovers have tried,
         so that values reach the start as soon as a route has been walked, not only after TD
         updates have carried them back one sampled move at a time.)"""
-        reward = self.reward.to(q.dtype)
-        live = (~self.terminated).to(q.dtype) * gamma
         for done in range(max_sweeps):
-            new = torch.where(self.tried, reward + live * q.max(-1).values[self.next_state], q)
+            new = torch.where(self.tried, self.backup(q, gamma), q)
             if torch.equal(new, q):
                 return done
             q.copy_(new)
