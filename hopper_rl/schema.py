@@ -369,6 +369,7 @@ class DQNAgent(TabularAgent):  # agent=dqn | double | dueling | double_dueling
     weight_init: str = MISSING  # torch | tutorial (the DQN tutorial's N(0, 0.3) weights, 0.1 biases)
     terminal_mask: bool = MISSING  # false: no (1 - done) in the TD target (Eqs. 10-13 as printed)
     prefill_frames: int = MISSING  # random-action transitions stored before frame 0 (§4.1.2's pre-training)
+    fourier_octaves: int = MISSING  # 0: the observation as it is | L: a fixed Fourier-feature encoding of it, L octaves
 
 
 def check_agent(cfg: DictConfig) -> None:
@@ -416,6 +417,11 @@ def check_agent(cfg: DictConfig) -> None:
         _require(_get(cfg, "env.observation") == "index", "agent.table needs env.observation=index")
     elif agent.get("dueling", False):
         _require(bool(sizes), "agent.hidden must list at least one layer size for a dueling head")
+    octaves = agent.get("fourier_octaves", 0)
+    _require(not isinstance(octaves, bool) and isinstance(octaves, int) and octaves >= 0,
+             f"agent.fourier_octaves must be a non-negative integer, got {octaves!r}")
+    _require(not (octaves and agent.get("table", False)),
+             "agent.fourier_octaves encodes a network's input; a Q table has none (set it to 0)")
     _one_of(cfg, "agent.weight_init", WEIGHT_INITS, optional=True)
     _require(not (_get(cfg, "agent.weight_init") == "tutorial" and agent.get("table", False)),
              "agent.weight_init=tutorial is for networks; a Q table starts at agent.table_init")

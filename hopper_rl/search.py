@@ -42,6 +42,12 @@ OBJECTIVES: dict[str, list[str]] = {
     "paper": ["agent.gamma=0.9", "agent.learning_reward=null"],
     "g1": ["agent.gamma=1.0", "agent.learning_reward={move_scale:1.0,step_cost:0.001,goal:10.0,hazard:-5.0}"],
     "g099_goal1": ["agent.gamma=0.99", "agent.learning_reward={move_scale:1.0,step_cost:0.0,goal:1.0,hazard:-5.0}"],
+    # g1 with the move rewards and step cost x10: action gaps of 0.02 (a step) and 0.5 (a roll)
+    # against a value range of 15, where g1's are 0.001 and 0.05 against 15
+    "g1x10": ["agent.gamma=1.0", "agent.learning_reward={move_scale:10.0,step_cost:0.01,goal:10.0,hazard:-5.0}"],
+    # γ = 0.98 with the move rewards x10 and no step cost: the discount is the tie-break (contracting,
+    # unlike γ = 1, where TD errors can hold a loop's values up), min-energy on all seven experiments
+    "g098x10": ["agent.gamma=0.98", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
 }
 REACHED_WEIGHT = 0.01  # the tie-break's weight (module docstring)
 TRIAL = "trial.json"

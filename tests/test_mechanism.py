@@ -174,3 +174,22 @@ def test_load_problem_sets_the_observation_and_the_objective():
     assert p.model.rewards.hop == -0.1 and p.name == "discrete · relative · g1"
     assert mod.score(p, p.q_star)["min_energy_optimal"]
     assert mod.load_problem("discrete").name == "discrete"  # the committed run's names are unchanged
+
+
+def test_a_fourier_arch_fits_through_make_qnets_encoded_network():
+    # "2x15-f3": agent.fourier_octaves=3 in front of 2 x 15; the stacked fit is the encoded module's
+    # own forward (fit() asserts it), and the encoding lowers the error on the same steps
+    torch.set_num_threads(1)
+    mod = _module()
+    p = _problem(mod)
+    agent = mod.agent_variant(p.agent, "2x15-f3")
+    assert agent.fourier_octaves == 3 and list(agent.hidden) == [15, 15]
+    assert mod.agent_variant(p.agent, "2x15").fourier_octaves == 0
+    encoded = mod.fit(p, agent, mod.grid([0], [1e-2]), max_steps=400, patience=400)
+    plain = mod.fit(p, mod.agent_variant(p.agent, "2x15"), mod.grid([0], [1e-2]), max_steps=400, patience=400)
+    from hopper_rl.agents.networks import EncodedQNet
+    assert isinstance(encoded.nets[0], EncodedQNet)
+    with torch.no_grad():
+        q_mod = encoded.nets[0](p.env.observations).double().numpy()
+    np.testing.assert_allclose(q_mod, encoded.q[0], atol=1e-6)
+    assert encoded.mse[0] < plain.mse[0]

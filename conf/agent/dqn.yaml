@@ -12,6 +12,7 @@ gamma: 0.9
 hidden: [15, 15]          # fully connected layers of 15 ReLU units
 layers_per_levels: null   # k: max(1, ceil(height levels / k)) layers of hidden[0] units instead (§3); null: hidden
 activation: relu
+fourier_octaves: 0        # L > 0: a fixed Fourier-feature encoding in front of the first layer, octaves 2^0..2^(L-1) (hopper_rl/agents/networks.py); 0: the paper
 weight_init: torch        # torch: PyTorch's nn.Linear default | tutorial: the DQN tutorial's N(0, 0.3) weights, 0.1 biases
 bias: true                # bias in the output layer
 table: false              # a Q table instead of a network (needs env.observation=index)

@@ -48,7 +48,7 @@ from torchrl.modules.models import DuelingMlpDQNet
 
 from hopper_rl.agents import make_qnet
 from hopper_rl.agents.learning import learning_rewards
-from hopper_rl.agents.networks import PaperDuelingMlpDQNet, count_height_levels
+from hopper_rl.agents.networks import EncodedQNet, PaperDuelingMlpDQNet, count_height_levels
 from hopper_rl.config import CONFIG_DIR
 from hopper_rl.env import make_env, make_rewards
 from hopper_rl.env.hopper_env import HopperEnv
@@ -126,6 +126,12 @@ OBJECTIVES: dict[str, list[str]] = {
     # γ = 0.99 with a goal of 1: small enough that no saved step pays for a roll on these maps
     "g0.99-goal1": ["agent.gamma=0.99",
                     "agent.learning_reward={move_scale:1.0,step_cost:0.0,goal:1.0,hazard:-5.0}"],
+    # g1 with the move rewards and the step cost x10 (hopper_rl/search.py's g1x10): gaps of 0.02 a
+    # step and 0.5 a roll against Q* in [-5, 10]
+    "g1x10": ["agent.gamma=1.0", "agent.learning_reward={move_scale:10.0,step_cost:0.01,goal:10.0,hazard:-5.0}"],
+    # γ = 0.98, the move rewards x10, no step cost (hopper_rl/search.py's g098x10): contracting, so
+    # TD errors cannot hold a loop's values up as they can at γ = 1
+    "g098x10": ["agent.gamma=0.98", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
     "g0.99": ["agent.gamma=0.99"],  # γ alone, the environment's reward (not min-energy on A and B)
 }
 
@@ -152,14 +158,15 @@ def load_problem(exp: str, observation: str | None = None, objective: str = "pap
 
 def agent_variant(agent: DictConfig, arch: str) -> DictConfig:
     """``LxW`` hidden layers of W units with the config's head, ``LxW-plain`` without the dueling head."""
-    m = re.fullmatch(r"(\d+)x(\d+)(-plain)?", arch)
+    m = re.fullmatch(r"(\d+)x(\d+)(-plain)?(?:-f(\d+))?", arch)
     if not m:
-        raise ValueError(f"arch must look like 2x15 or 2x15-plain, got {arch!r}")
+        raise ValueError(f"arch must look like 2x15, 2x15-plain or 2x15-f6 (6 Fourier octaves), got {arch!r}")
     out = OmegaConf.create(OmegaConf.to_container(agent, resolve=True))
     out.hidden = [int(m.group(2))] * int(m.group(1))
     out.layers_per_levels = None  # the layer count is the one asked for
     if m.group(3):
         out.dueling = False
+    out.fourier_octaves = int(m.group(4) or 0)  # agent.fourier_octaves: the fixed input encoding
     return out
 
 
@@ -177,6 +184,10 @@ class Stack:
 
     def __init__(self, nets: list[nn.Module]) -> None:
         self.nets = nets
+        # agent.fourier_octaves: the same fixed encoding in front of every body (no parameters)
+        self.encoding = nets[0].encoding if isinstance(nets[0], EncodedQNet) else None
+        if self.encoding is not None:
+            nets = [n.body for n in nets]
         first = nets[0]
         if isinstance(first, DuelingMlpDQNet):
             self.form = "paper" if isinstance(first, PaperDuelingMlpDQNet) else "mean"
@@ -215,6 +226,8 @@ class Stack:
 
     def forward_t(self, xt: torch.Tensor) -> torch.Tensor:
         """``xt [D, B]`` (the same cells for every network, one column per cell) -> ``Q [K, 4, B]``."""
+        if self.encoding is not None:
+            xt = self.encoding(xt.T).T.contiguous()
         h = xt.expand(len(self.nets), *xt.shape)
         for w, b in self.layers[:-1]:
             h = torch.relu(torch.baddbmm(b, w, h))

@@ -44,7 +44,7 @@ from torchrl.modules.models import DuelingMlpDQNet
 from torchrl.objectives import DQNLoss, HardUpdate
 from torchrl.objectives.utils import distance_loss
 
-from hopper_rl.agents.networks import ACTIVATIONS, PaperDuelingMlpDQNet, QTable
+from hopper_rl.agents.networks import ACTIVATIONS, EncodedQNet, FourierFeatures, PaperDuelingMlpDQNet, QTable
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
 
@@ -77,6 +77,16 @@ class StackedQNet(nn.Module):
         super().__init__()
         if not nets:
             raise HopperError("a group needs at least one agent")
+        # agent.fourier_octaves: the same fixed encoding in front of every agent's body, applied
+        # once to the stacked input; the layers below are the bodies', named under ``body.``
+        self.encoding, prefix = None, ""
+        if isinstance(nets[0], EncodedQNet):
+            if not all(isinstance(n, EncodedQNet) and n.encoding.octaves == nets[0].encoding.octaves for n in nets):
+                raise HopperError("the agents of one group need the same agent.fourier_octaves")
+            self.encoding, prefix = FourierFeatures(nets[0].encoding.octaves), "body."
+            nets = [n.body for n in nets]
+        elif any(isinstance(n, EncodedQNet) for n in nets):
+            raise HopperError("the agents of one group need the same agent.fourier_octaves")
         first = nets[0]
         if isinstance(first, DuelingMlpDQNet):
             self.form = "paper" if isinstance(first, PaperDuelingMlpDQNet) else "mean"
@@ -93,6 +103,7 @@ class StackedQNet(nn.Module):
             self.names = [[name] for name, _ in layers[0]]
         else:
             raise HopperError(f"a group trains MLP and dueling Q networks, not {type(first).__name__}")
+        self.names = [[prefix + n for n in names] for names in self.names]
         heads = [[m for _, m in t] for t in heads]
         if len({tuple(tuple(m.weight.shape) for m in [m for _, m in h] + t)
                 for h, t in zip(hidden, heads, strict=True)}) != 1:
@@ -150,6 +161,8 @@ class StackedQNet(nn.Module):
             parts = self.__dict__.get("_frozen_views")
             if parts is None or parts["_of"] is not self.flat:
                 parts = self.__dict__["_frozen_views"] = {**self.split(self.flat.detach()), "_of": self.flat}
+        if self.encoding is not None:
+            x = self.encoding(x)
         for i in range(self.depth):
             w, b = parts[f"weight_{i}"], parts.get(f"bias_{i}")
             x = torch.bmm(x, w) if b is None else torch.baddbmm(b, x, w)

@@ -11,6 +11,16 @@ Three readings the paper leaves open are options (defaults: today's networks):
   ``max(1, ceil(levels / k))`` hidden layers of ``agent.hidden[0]`` units (15 for the paper), where
   ``levels`` is the number of height levels the map spans, ``max - min + 1``
   (:func:`count_height_levels`).
+- ``agent.fourier_octaves``: ``0`` (default, the paper) feeds the observation to the first layer
+  as it is. ``L > 0`` puts a fixed Fourier-feature encoding in front of the MLP
+  (:class:`FourierFeatures`: each input ``x`` also as ``sin(2^l π x)``, ``cos(2^l π x)``,
+  ``l < L``; :class:`EncodedQNet`). Why: an MLP on a cell's 2-8 coordinates learns smooth
+  functions of them first (spectral bias; Tancik et al., NeurIPS 2020, "Fourier features let
+  networks learn high frequency functions in low dimensional domains"), while Q* changes sharply
+  from one cell to the next (hazard cliffs, action gaps of 10^-3 of its range):
+  ``experiments/mechanism/fourier_fits.md`` fits Q* with and without it. The encoding has no
+  parameters (its frequencies are a buffer, not in the ``state_dict``), so the observation stays
+  the paper's and the network's weights the only thing learned.
 - ``agent.weight_init``: ``torch`` (default) keeps PyTorch's own initialisation of ``nn.Linear``
   (Kaiming-uniform weights, uniform biases, both scaled by ``1/sqrt(fan_in)``); ``tutorial`` is the
   public DQN tutorial's (``experiments/screens/tutorial.md``): every weight ``N(0, 0.3)``, every
@@ -35,6 +45,41 @@ ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 DUELING_FORMS = ("mean", "paper")
 WEIGHT_INITS = ("torch", "tutorial")
 TUTORIAL_WEIGHT_STD, TUTORIAL_BIAS = 0.3, 0.1  # tf.random_normal_initializer(0., 0.3), tf.constant_initializer(0.1)
+
+
+class FourierFeatures(nn.Module):
+    """A fixed encoding ``x [..., d] -> [..., d (1 + 2L)]``: ``x``, then ``sin(2^l π x)`` and
+    ``cos(2^l π x)`` for ``l = 0 .. L-1`` (NeRF's positional encoding with octave frequencies,
+    deterministic, so every seed and map gets the same one). With the observations scaled to
+    ``[-1, 1]`` by the map size, octave ``l`` has a period of ``2^(1-l)``: the last of ``L = 6``
+    is just under one cell of a 30-cell side."""
+
+    def __init__(self, octaves: int) -> None:
+        super().__init__()
+        if isinstance(octaves, bool) or int(octaves) != octaves or int(octaves) < 1:
+            raise HopperError(f"agent.fourier_octaves must be a non-negative integer, got {octaves!r}")
+        self.octaves = int(octaves)
+        self.register_buffer("freqs", math.pi * 2.0 ** torch.arange(self.octaves, dtype=torch.float32),
+                             persistent=False)
+
+    def out_features(self, in_features: int) -> int:
+        return in_features * (1 + 2 * self.octaves)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        xf = (x.unsqueeze(-1) * self.freqs).flatten(-2)
+        return torch.cat([x, xf.sin(), xf.cos()], -1)
+
+
+class EncodedQNet(nn.Module):
+    """``body(encoding(x))``: a Q network (TorchRL ``MLP`` or dueling) behind a fixed
+    :class:`FourierFeatures` encoding. Its ``state_dict`` is the body's under ``body.``."""
+
+    def __init__(self, encoding: FourierFeatures, body: nn.Module) -> None:
+        super().__init__()
+        self.encoding, self.body = encoding, body
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.body(self.encoding(x))
 
 
 class PaperDuelingMlpDQNet(DuelingMlpDQNet):
@@ -117,9 +162,20 @@ def _make_qnet(agent: Any, obs_dim: int, num_states: int | None = None,
     the paper's layer sizes instead of its wide ELU defaults. ``height_levels`` (the map's, see
     :func:`count_height_levels`) is needed only by ``agent.layers_per_levels``."""
     if agent.get("table", False):
+        if agent.get("fourier_octaves", 0):
+            raise HopperError("agent.fourier_octaves encodes a network's input; a Q table has none (set it to 0)")
         if obs_dim != 1 or not num_states:
             raise HopperError("agent.table needs env.observation=index")
         return QTable(num_states, float(agent.get("table_init", 0.0)))
+    octaves = agent.get("fourier_octaves", 0)
+    if octaves in (0, None):
+        return _make_body(agent, obs_dim, height_levels)
+    encoding = FourierFeatures(octaves)
+    return EncodedQNet(encoding, _make_body(agent, encoding.out_features(obs_dim), height_levels))
+
+
+def _make_body(agent: Any, obs_dim: int, height_levels: int | None) -> nn.Module:
+    """The MLP or dueling network of :func:`_make_qnet` on ``obs_dim`` inputs."""
     hidden = hidden_sizes(agent, height_levels)
     if (agent.dueling and not hidden) or (hidden and min(hidden) < 1):
         raise HopperError(f"agent.hidden must list positive layer sizes (at least one for dueling), got {hidden}")
