@@ -16,7 +16,9 @@ final greedy path is min-energy optimal (the oracle's energy), plus 1/100 of the
 reach the goal, so that among trials with no optimal path those that reach the goal rank first
 (a tie-break only: one optimal job outweighs any number that only reach). The oracle only scores;
 nothing from it enters training. Writes ``trial.json`` (the score, its parts, every job's
-outcome) and, per job, the run's usual outputs in ``EXP/seedN/`` of the trial's directory.
+outcome, and beside the score each job's ``late_optimal``: the fraction of its greedy evaluations
+in the last quarter of its frames that were min-energy optimal, :func:`late_optimal`) and, per
+job, the run's usual outputs in ``EXP/seedN/`` of the trial's directory.
 """
 
 from __future__ import annotations
@@ -107,6 +109,27 @@ def score(summaries: list[dict]) -> dict:
             "jobs": n}
 
 
+LATE = 0.25  # late_optimal: the evaluations in the last quarter of a job's frames
+
+
+def late_optimal(evals_csv: Path, frames: int, late: float = LATE) -> float | None:
+    """The fraction of a job's greedy evaluations after ``(1 - late) * frames`` whose path is
+    min-energy optimal (reached, energy gap 0), from its ``evals.csv``; None without one.
+
+    Recorded beside the score, not in it: a path found and lost between evaluations (the
+    Fourier candidate on B, experiments/repaired/README.md) scores 0 like a path never found,
+    while this fraction tells them apart."""
+    import csv
+
+    if not evals_csv.is_file():
+        return None
+    rows = [r for r in csv.DictReader(evals_csv.open()) if int(r["frames"]) > (1 - late) * frames]
+    if not rows:
+        return None
+    good = sum(r["reached"] == "1" and r["energy_gap"] != "" and abs(float(r["energy_gap"])) < 1e-9 for r in rows)
+    return good / len(rows)
+
+
 @hydra.main(config_path="../conf", config_name="search", version_base="1.3")
 @exit_on_error
 def main(cfg: DictConfig) -> float:
@@ -132,11 +155,14 @@ def main(cfg: DictConfig) -> float:
     jobs = [Job(c, trial_dir / name, name, prepare(c)) for name, c in jobs_cfg]
     summaries = train_group(jobs)
     result = score(summaries)
+    late = [late_optimal(trial_dir / name / "evals.csv", int(s.frames)) for name, _ in jobs_cfg]
+    known = [v for v in late if v is not None]
     write_json(trial_dir / TRIAL, {
         **result, "overrides": overrides, "frames": int(s.frames),
+        "late_optimal_rate": sum(known) / len(known) if known else None,
         "per_job": [{"job": name, "reached": bool(x["greedy"]["reached"]), "optimal": bool(x["optimal"]),
-                     "energy": x["greedy"]["energy"], "first_success": x["first_success"]}
-                    for (name, _), x in zip(jobs_cfg, summaries, strict=True)]})
+                     "energy": x["greedy"]["energy"], "first_success": x["first_success"], "late_optimal": v}
+                    for (name, _), x, v in zip(jobs_cfg, summaries, late, strict=True)]})
     print(f"trial {trial_dir}: score {result['score']:.4f} (min-energy optimal {result['optimal_rate']:.3f}, "
           f"reached {result['reached_rate']:.3f} of {result['jobs']} jobs)", file=sys.stderr)
     return float(result["score"])

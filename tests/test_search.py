@@ -15,7 +15,7 @@ import yaml
 from helpers import compose_cfg
 
 from hopper_rl.errors import HopperError
-from hopper_rl.search import OBJECTIVES, REACHED_WEIGHT, TRIAL, check_new_trial, job_overrides, score
+from hopper_rl.search import OBJECTIVES, REACHED_WEIGHT, TRIAL, check_new_trial, job_overrides, late_optimal, score
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -92,6 +92,20 @@ def test_the_score_ranks_optimal_first_and_reaching_as_a_tie_break():
     assert all_reach["score"] == pytest.approx(REACHED_WEIGHT) and one_optimal["score"] > all_reach["score"]
 
 
+def test_late_optimal_counts_the_last_quarters_min_energy_evaluations(tmp_path):
+    head = "episode,frames,seconds,reached,energy,steps,discounted_return,energy_gap,value_change,path\n"
+    rows = [(100, 1, 0.0), (700, 1, 0.0), (800, 1, 0.05), (900, 0, None), (1000, 1, 0.0)]
+    text = head + "".join(f"1,{f},0.1,{r},{'' if g is None else 0.4 + g},3,0.0,{'' if g is None else g},0.1,\"[]\"\n"
+                          for f, r, g in rows)
+    (tmp_path / "evals.csv").write_text(text)
+    # after 750 of 1000 frames: 800 (dearer), 900 (not reached), 1000 (optimal); 700's optimum is early
+    assert late_optimal(tmp_path / "evals.csv", 1000) == pytest.approx(1 / 3)
+    assert late_optimal(tmp_path / "evals.csv", 1000, late=0.5) == pytest.approx(2 / 4)
+    assert late_optimal(tmp_path / "missing.csv", 1000) is None
+    (tmp_path / "evals.csv").write_text(head)
+    assert late_optimal(tmp_path / "evals.csv", 1000) is None
+
+
 def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "search.frames=600", "search.seeds=2",
                         "search.first_seed=4", "search.objective=g099_goal1", "search.width=8", "agent.lr=0.004",
@@ -106,6 +120,10 @@ def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path
     reached = sum(bool(x["greedy"]["reached"]) for x in summaries) / 4
     assert trial["score"] == pytest.approx(optimal + REACHED_WEIGHT * reached)
     assert f"score {trial['score']:.4f}" in r.stderr
+    # the late evaluations' optimal fraction, per job from its evals.csv, and their mean
+    late = [late_optimal(tmp_path / n / "evals.csv", 600) for n in names]
+    assert [j["late_optimal"] for j in trial["per_job"]] == late and None not in late
+    assert trial["late_optimal_rate"] == pytest.approx(sum(late) / 4)
     for name, x in zip(names, summaries, strict=True):
         assert x["frames"] == 600 and x["seed"] == int(name[-1])
         cfg = torch.load(tmp_path / name / "checkpoint.pt", weights_only=True)["config"]
