@@ -18,7 +18,7 @@ Three readings the paper leaves open are options (defaults: today's networks):
   functions of them first (spectral bias; Tancik et al., NeurIPS 2020, "Fourier features let
   networks learn high frequency functions in low dimensional domains"), while Q* changes sharply
   from one cell to the next (hazard cliffs, action gaps of 10^-3 of its range):
-  ``experiments/mechanism/fourier_fits.md`` fits Q* with and without it. The encoding has no
+  ``experiments/mechanism/README.md`` §5 fits Q* with and without it. The encoding has no
   parameters (its frequencies are a buffer, not in the ``state_dict``), so the observation stays
   the paper's and the network's weights the only thing learned.
 - ``agent.weight_init``: ``torch`` (default) keeps PyTorch's own initialisation of ``nn.Linear``
