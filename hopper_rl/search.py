@@ -23,6 +23,7 @@ job, the run's usual outputs in ``EXP/seedN/`` of the trial's directory.
 
 from __future__ import annotations
 
+import csv
 import sys
 from pathlib import Path
 
@@ -119,8 +120,6 @@ def late_optimal(evals_csv: Path, frames: int, late: float = LATE) -> float | No
     Recorded beside the score, not in it: a path found and lost between evaluations (the
     Fourier candidate on B, experiments/repaired/README.md) scores 0 like a path never found,
     while this fraction tells them apart."""
-    import csv
-
     if not evals_csv.is_file():
         return None
     rows = [r for r in csv.DictReader(evals_csv.open()) if int(r["frames"]) > (1 - late) * frames]

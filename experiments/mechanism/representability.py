@@ -57,6 +57,7 @@ from hopper_rl.oracle import Model, build_model, min_energy_path, path_energy, r
 from hopper_rl.oracle.discounted import DiscountedSolution
 from hopper_rl.oracle.graph import move_between
 from hopper_rl.oracle.min_energy import MinEnergyPath
+from hopper_rl.search import OBJECTIVES as SEARCH_OBJECTIVES
 from hopper_rl.terrain import Terrain, make_terrain
 from hopper_rl.train.evaluation import greedy_q_table, greedy_rollout
 
@@ -126,12 +127,9 @@ OBJECTIVES: dict[str, list[str]] = {
     # γ = 0.99 with a goal of 1: small enough that no saved step pays for a roll on these maps
     "g0.99-goal1": ["agent.gamma=0.99",
                     "agent.learning_reward={move_scale:1.0,step_cost:0.0,goal:1.0,hazard:-5.0}"],
-    # g1 with the move rewards and the step cost x10 (hopper_rl/search.py's g1x10): gaps of 0.02 a
-    # step and 0.5 a roll against Q* in [-5, 10]
-    "g1x10": ["agent.gamma=1.0", "agent.learning_reward={move_scale:10.0,step_cost:0.01,goal:10.0,hazard:-5.0}"],
-    # γ = 0.98, the move rewards x10, no step cost (hopper_rl/search.py's g098x10): contracting, so
-    # TD errors cannot hold a loop's values up as they can at γ = 1
-    "g098x10": ["agent.gamma=0.98", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
+    # the search's two objectives of the Fourier candidate, taken from it (why each: its comments)
+    "g1x10": SEARCH_OBJECTIVES["g1x10"],
+    "g098x10": SEARCH_OBJECTIVES["g098x10"],
     "g0.99": ["agent.gamma=0.99"],  # γ alone, the environment's reward (not min-energy on A and B)
 }
 
