@@ -113,9 +113,10 @@ def main() -> None:
         "(`+exp=discrete`: Double + dueling + PER), K = 1, seed 0, each run a fresh process. "
         "Each round runs every mode once, the order rotated from round to round.",
         "",
-        f"The machine was shared with other long runs (2 cores): load average (1, 5, 15 min) "
-        f"before each round {'; '.join(loads[:-1])}; after the last {loads[-1]}. So the ratios are "
-        "medians of same-round ratios, not ratios of the medians.",
+        f"Load average (1, 5, 15 min) before each round {'; '.join(loads[:-1])}; after the last "
+        f"{loads[-1]} (about 1: this benchmark alone; more: other work shared the {os.cpu_count()} cores). "
+        "A run's speed drifts from one run to the next, so the ratios are medians of same-round "
+        "ratios, not ratios of the medians.",
         "",
         "| record.mode | engine frames/s (median) | time per frame vs off (same round) | process wall s (median) "
         "| wall vs off (same round) | process CPU s (median) | CPU vs off (same round) | .rrd bytes |",

@@ -370,6 +370,8 @@ class DQNAgent(TabularAgent):  # agent=dqn | double | dueling | double_dueling
     terminal_mask: bool = MISSING  # false: no (1 - done) in the TD target (Eqs. 10-13 as printed)
     prefill_frames: int = MISSING  # random-action transitions stored before frame 0 (§4.1.2's pre-training)
     fourier_octaves: int = MISSING  # 0: the observation as it is | L: a fixed Fourier-feature encoding of it, L octaves
+    lr_end: float | None = MISSING  # null: agent.lr throughout | a step size reached linearly ...
+    lr_anneal_steps: int = MISSING  # ... after this many learning steps
 
 
 def check_agent(cfg: DictConfig) -> None:
@@ -394,6 +396,11 @@ def check_agent(cfg: DictConfig) -> None:
     _require(_integer(cfg, "agent.target_update_interval") >= 1, "agent.target_update_interval must be >= 1")
     _require(0 < gamma <= 1, f"agent.gamma must be in (0, 1], got {gamma}")
     _require(lr > 0, f"agent.lr must be positive, got {lr}")
+    if _get(cfg, "agent.lr_end") is not None:
+        lr_end = _number(cfg, "agent.lr_end")
+        _require(0 <= lr_end <= lr, f"agent.lr_end must be in [0, agent.lr={lr}], got {lr_end}")
+        _require(_integer(cfg, "agent.lr_anneal_steps") >= 1,
+                 f"agent.lr_end needs agent.lr_anneal_steps >= 1, got {_get(cfg, 'agent.lr_anneal_steps')}")
     _require(_integer(cfg, "agent.batch_size") >= 1,
              f"agent.batch_size must be >= 1, got {_get(cfg, 'agent.batch_size')}")
     hidden = _get(cfg, "agent.hidden")

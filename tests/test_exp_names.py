@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 # Keys added after the snapshot (issue 22 §2: the DQN tutorial's readings), at the values that keep
 # every earlier config's behaviour: a name typed before composes to its old config plus these.
 ADDED_DQN = {"weight_init": "torch", "terminal_mask": True, "prefill_frames": 0, "value_sweeps": 0,
-             "explore": "uniform", "fourier_octaves": 0}  # fourier_octaves: issue 22 §4's input encoding, off
+             "explore": "uniform", "fourier_octaves": 0,  # fourier_octaves: issue 22 §4's input encoding, off
+             "lr_end": None, "lr_anneal_steps": 0}  # issue 22 §4's step-size schedule, off (agent.lr throughout)
 # the tabular agent's sound stop made fast (issue 21): value sweeps over its tried moves and
 # exploration aimed at untried ones, new defaults of agent=tabular (its runs change; nothing else's)
 ADDED_TABULAR = {"value_sweeps": 10000, "explore": "untried"}

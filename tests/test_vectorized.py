@@ -622,10 +622,13 @@ def test_an_interrupted_group_resumes_to_the_uninterrupted_groups_results(tmp_pa
         [r[0]["first_success"]["frames"] if r[0]["first_success"] else None for r in whole.values()]
 
 
-def test_periodic_checkpoints_resume_like_an_interruption(tmp_path):
+@pytest.mark.parametrize("schedule", [(), ("agent.lr_end=0.0001", "agent.lr_anneal_steps=800")],
+                         ids=["constant-lr", "lr-schedule"])
+def test_periodic_checkpoints_resume_like_an_interruption(tmp_path, schedule):
     # checkpoint.every_frames: a hard kill after a periodic checkpoint is simulated by resuming from
     # it (the rows logged after it are dropped first); the group ends as the uninterrupted one
-    frames = ("collector.total_frames=1500", "checkpoint.every_frames=700")
+    # (agent.lr_end: the resumed group continues the step-size schedule where it stopped)
+    frames = ("collector.total_frames=1500", "checkpoint.every_frames=700", *schedule)
     whole = _results(_jobs(tmp_path / "a", [0, 1], *frames))
     # train the group once more, keeping a copy of the periodic checkpoint of frame 700
     import shutil

@@ -377,6 +377,13 @@ class Learners:
         with torch.no_grad():  # the target starts as the online net, or as the warm start's target
             self.loss.target.flat.copy_(self.net.flat_from([t.state_dict() for t in targets]))
         self.optim = make_optimizer(a, self.loss)
+        # agent.lr_end: the step size of update u is lr + (lr_end - lr) min(1, u / lr_anneal_steps),
+        # written into the optimiser's param_groups before each step (torch.optim's own way to set
+        # it). A closed form of the update count rather than an lr_scheduler: the count is already
+        # in every checkpoint, so a resumed group continues the schedule exactly with no scheduler
+        # state to save per agent (one schedule serves the K agents: they share their settings).
+        lr_end = a.get("lr_end")
+        self.lr_schedule = None if lr_end is None else (float(a.lr), float(lr_end), int(a.lr_anneal_steps))
         self.gamma = float(a.gamma)
         self.batch_size = int(a.batch_size)
         self.updates_per_frame = int(a.updates_per_batch)
@@ -413,6 +420,11 @@ class Learners:
         self.eps = self.eps_init.expand(k).clone()
         self.updates = 0
         self.loss_sum = torch.zeros(k, dtype=torch.float64)
+
+    def lr_at(self, updates: int) -> float:
+        """The step size of the update after ``updates`` updates (``agent.lr_end``'s linear schedule)."""
+        lr, lr_end, steps = self.lr_schedule
+        return lr + (lr_end - lr) * min(1.0, updates / steps)
 
     def step_eps(self, steps: int = 1) -> None:
         """EGreedyModule.step's arithmetic (``steps`` times): ε down by one step, not below ``eps_end``."""
@@ -456,6 +468,9 @@ class Learners:
                                                  f["discount"], weight, rides=rows.shape[1] - b)
         self.optim.zero_grad()
         loss.backward()
+        if self.lr_schedule is not None:
+            for group in self.optim.param_groups:
+                group["lr"] = self.lr_at(self.updates)
         self.optim.step()
         if self.replay.prioritized:
             self.replay.update_priority(index, td.abs())
