@@ -183,7 +183,12 @@ def test_the_optuna_search_runs_trials_and_reports_the_best(tmp_path):
     rows = [line for line in text.splitlines() if line.startswith("| ") and line.split(" | ")[0][2:].isdigit()]
     assert [int(line.split(" | ")[0][2:]) for line in rows] == [0, 1, 2, 3]
     added = [p.parent for p in tmp_path.glob(f"*/{TRIAL}") if p.parent not in dirs]
-    scores = [json.loads((d / TRIAL).read_text())["score"] for d in [*dirs, *added]]  # in the order they ran
+    ran = [json.loads((d / TRIAL).read_text()) for d in [*dirs, *added]]  # in the order they ran
+    scores = [t["score"] for t in ran]
+    header = next(line for line in text.splitlines() if line.startswith("| trial | "))
+    late = header.split(" | ").index("late optimal")
+    assert [line.split(" | ")[late] for line in rows] == [
+        "—" if t["late_optimal_rate"] is None else f"{t['late_optimal_rate']:.3f}" for t in ran]
     best_number = max(range(4), key=lambda i: scores[i])
     assert f"**Best trial: {best_number}, score {scores[best_number]:.3f}**" in text
     assert "search.frames" not in text.split("## Sensitivity")[1]  # fixed on the command line, not searched

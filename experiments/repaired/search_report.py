@@ -5,7 +5,8 @@
 
 Reads every finished trial of the sweep (``SWEEP_DIR/LAUNCH-N/trial.json`` and the parameters Optuna
 gave it, ``.hydra/overrides.yaml`` beside it; all launches of a continued study) and writes one row
-per trial (its parameters, score, min-energy optimal and reached counts per map, first successes),
+per trial (its parameters, score, late optimal rate, min-energy optimal and reached counts per map,
+first successes),
 the best trial, and per parameter value the trials that had it and their best and mean score (the
 sensitivity a search this small can show). A trial still running (no ``trial.json``) is listed as such, never scored.
 """
@@ -74,6 +75,15 @@ def buckets(values: list[str]) -> dict[str, str] | None:
     return {v: (f"<= {mid:.3g}" if float(v) <= mid else f"> {mid:.3g}") for v in values}
 
 
+def late_cell(trial: dict) -> str:
+    """The trial's ``late_optimal_rate`` (its jobs' mean fraction of min-energy optimal greedy
+    evaluations in the last quarter of their frames, :func:`hopper_rl.search.late_optimal`): how
+    steadily the final path was optimal, which the score (the last evaluation only) cannot show;
+    "—" for a trial recorded before it was kept, or whose jobs had no evaluation there."""
+    rate = trial.get("late_optimal_rate")
+    return "—" if rate is None else f"{rate:.3f}"
+
+
 def per_map(trial: dict) -> dict[str, dict]:
     maps: dict[str, dict] = {}
     for j in trial["per_job"]:
@@ -98,16 +108,18 @@ def report(sweep: Path, command: str, commit: str) -> str:
            f"on the engine of commit `{commit}`. One trial = {trials[0]['jobs'] // max(len(maps), 1)} seeds × "
            f"{', '.join(maps)} × {trials[0]['frames']:,} frames, trained as one vectorised group "
            "(`hopper_rl.search`); its score is the fraction of its jobs whose final greedy path is min-energy "
-           "optimal, plus 1/100 of the fraction that reach the goal (a tie-break). The oracle only scores. "
+           "optimal, plus 1/100 of the fraction that reach the goal (a tie-break); *late optimal* is the mean "
+           "over its jobs of the fraction of greedy evaluations in the last quarter of the frames that were "
+           "min-energy optimal (not scored). The oracle only scores. "
            f"Finished trials: {len(trials)}" + (f"; still running or stopped: {', '.join(running)}"
                                                 if running else "") + ".", ""]
-    head = ["trial", "directory", *keys, "score"] + [f"{m}: optimal / reached" for m in maps] + [
+    head = ["trial", "directory", *keys, "score", "late optimal"] + [f"{m}: optimal / reached" for m in maps] + [
         f"{m}: first success (frames, per seed)" for m in maps]
     out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for t in trials:
         pm = per_map(t)
         cells = [str(t["number"]), f"`{t['dir']}`", *(shown(t["params"].get(k, "—")) for k in keys),
-                 f"{t['score']:.3f}"]
+                 f"{t['score']:.3f}", late_cell(t)]
         cells += [f"{pm[m]['optimal']}/{pm[m]['n']} / {pm[m]['reached']}/{pm[m]['n']}" if m in pm else "—"
                   for m in maps]
         cells += [", ".join("—" if f is None else f"{f:,}" for f in pm[m]["first"]) if m in pm else "—"
