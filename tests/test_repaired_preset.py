@@ -21,7 +21,7 @@ SEVEN = ("discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "pert
 # search.objective=g098x10 search.width=256 and these overrides
 TRIAL = ["agent.fourier_octaves=6", "agent.optimizer=adam", "agent.lr=0.0005", "agent.target_update_interval=1000",
          "agent.batch_size=64", "env.start_mode=random", "env.max_steps=100", "eval.max_steps=1000",
-         "agent.eps_anneal_steps=30000"]
+         "agent.eps_anneal_steps=30000", "agent.lr_end=0.0", "agent.lr_anneal_steps=200000"]  # p8 .. p11
 
 
 @pytest.mark.parametrize("exp", ["discrete", "terrainB"])

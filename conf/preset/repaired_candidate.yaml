@@ -1,11 +1,11 @@
 # @package _global_
-# A candidate for the paper's agent, repaired (issue 22 §4), NOT the repaired agent: tried on 2 seeds x
-# discrete and terrainB x 200 000 frames (experiments/repaired/README.md, "The Fourier candidate"),
-# its final greedy path is min-energy optimal on discrete in 2 of 2 seeds and on B in 0 of 2 (B's was
-# optimal at 5 and 13 of its last 50 evaluations: found, then lost). Not confirmed on the full
-# protocol; `+preset=repaired` is kept for a configuration that passes it. The paper's family is
-# kept: Double DQN + dueling head + PER as Table 2 (+exp=...), an MLP on the paper's `vertices`
-# observation, one rover, no Q table, env.reward untouched (it scores the energy).
+# A candidate for the paper's agent, repaired (issue 22 §4), NOT the repaired agent: the Fourier
+# candidate with its step size annealed to zero (experiments/repaired/README.md, "The Fourier
+# candidate", trials p8-p11). Tried on 1-2 seeds per experiment x 200 000 frames, not yet the full
+# protocol; `+preset=repaired` is kept for a configuration that passes it (>= 9 of 10 seeds
+# min-energy optimal on each of the seven experiments). The paper's family is kept: Double DQN +
+# dueling head + PER as Table 2 (+exp=...), an MLP on the paper's `vertices` observation, one
+# rover, no Q table, env.reward untouched (it scores the energy).
 # What changes, and why (experiments/mechanism/README.md §5):
 #   python -m hopper_rl.run +exp=terrainB +preset=repaired_candidate
 agent:
@@ -24,6 +24,10 @@ agent:
   #    updates, minibatch 64; ε 1 -> 0.1 over 30 000 updates (not 3 600)
   optimizer: adam
   lr: 0.0005
+  # 3b. the step size annealed linearly to 0 over the run (one update per frame): with a constant step
+  #    B's greedy path found the optimum and lost it again (p4-p6); annealed, it holds (p8)
+  lr_end: 0.0
+  lr_anneal_steps: ${collector.total_frames}
   target_update_interval: 1000
   batch_size: 64
   eps_anneal_steps: 30000
