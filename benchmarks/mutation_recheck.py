@@ -18,7 +18,9 @@ endless loop: value iteration's 200 000 sweeps, a Dijkstra that never pops the g
 SIGALRM inside the test and counted as ``timeout`` (killed, as mutmut counts it).
 ``--sample N --seed S``: only a random N of the names (``random.Random(S).sample``), run in that
 random order, for a run that cannot finish (stopped early, it has run a random sample). Each
-verdict is also appended to ``out.json`` + ``l`` as it comes, so an interrupted run keeps what it decided.
+verdict is also appended to ``out.json`` + ``l`` as it comes, so an interrupted run keeps what it decided;
+``--resume`` then skips the names that file already has a verdict for (but ``timeout``, run again),
+so the same command continues a stopped sample in the same order.
 """
 
 from __future__ import annotations
@@ -51,11 +53,16 @@ def main() -> int:
     ap.add_argument("--timeout", type=int, default=0, help="seconds per mutant (0: none)")
     ap.add_argument("--sample", type=int, default=0, help="run only a random N of the names (0: all)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--resume", action="store_true", help="skip the names out.json + l already decided")
     args = ap.parse_args()
     root, out_file = args.root, os.path.abspath(args.out_file)  # before the chdir into root
     names = [line.strip() for line in open(args.names_file) if line.strip()]
     if args.sample:  # in random order too, so that a run stopped early has run a random sample
         names = random.Random(args.seed).sample(names, min(args.sample, len(names)))
+    if args.resume and os.path.exists(out_file + "l"):
+        with open(out_file + "l") as f:
+            decided = {r["name"] for r in map(json.loads, filter(str.strip, f)) if r["verdict"] != "timeout"}
+        names = [n for n in names if n not in decided]
     # every value as a list of stages, each a list of pytest arguments
     mapping = {k: v if v and isinstance(v[0], list) else [v] for k, v in json.load(open(args.map_file)).items()}
     os.chdir(root)

@@ -20,6 +20,7 @@ from hopper_rl.agents.group import StackedQTable
 from hopper_rl.agents.learning import duplicate_weights, learning_reward_table
 from hopper_rl.env import make_env
 from hopper_rl.errors import HopperError
+from hopper_rl.record import readback
 from hopper_rl.train.engine import Learners, Rovers, job_status, train, train_group
 from hopper_rl.train.inputs import prepare
 
@@ -261,3 +262,21 @@ def test_value_sweeps_need_deterministic_moves(tmp_path):
     cfg = compose_cfg(*TINY, "agent=tabular", "eval.stop_rule=stable", "env.slip=0.1")
     with pytest.raises(HopperError, match=r"agent.value_sweeps needs deterministic moves \(env.slip=0\)"):
         train(cfg, tmp_path / "slip", "slip", prepare(cfg))
+
+
+def test_recorded_trajectories_of_episodes_cut_at_the_step_limit_are_their_paths(tmp_path):
+    # every episode ends at env.max_steps = 3 moves or at the goal, and every one is recorded
+    # (record.trajectory_every=1): each trajectory read back from the file is that episode's
+    # steps + 1 cells, 4-neighbours in turn (the rover's path is kept for max_steps + 1 cells)
+    cfg = compose_cfg(*TINY, "record.mode=save", "record.trajectory_every=1", "env.max_steps=3",
+                      "collector.total_frames=60", "agent.learning_starts=20", "eval.every_frames=60")
+    train(cfg, tmp_path)
+    with (tmp_path / "episodes.csv").open(newline="") as f:
+        episodes = {int(r["episode"]): int(r["steps"]) for r in csv.DictReader(f)}
+    assert max(episodes.values()) == 3 and len(episodes) >= 15
+    traj = readback.component_values(tmp_path / "recording.rrd", "map/trajectory", "LineStrips2D:strips", "episode")
+    assert sorted(t for t, _ in traj) == sorted(episodes)
+    for episode, (strip,) in traj:
+        cells = readback.cells_of(strip)
+        assert len(cells) == episodes[episode] + 1 and cells[0] != (0, 0), (episode, cells)
+        assert all(abs(a[0] - b[0]) + abs(a[1] - b[1]) <= 1 for a, b in zip(cells, cells[1:], strict=False)), cells

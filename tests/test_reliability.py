@@ -423,6 +423,7 @@ def test_interrupt_and_resume_equals_uninterrupted(tmp_path, monkeypatch, case):
     reference = train(cfg, tmp_path / "reference")
     run = tmp_path / "run"
     hook = SignalAtEvaluation(monkeypatch, at=2, signums=signums)
+    t0 = time.perf_counter()
     with pytest.raises(TrainingInterrupted) as stopped:
         train(cfg, run)
     for k in range(interruptions):
@@ -438,8 +439,15 @@ def test_interrupt_and_resume_equals_uninterrupted(tmp_path, monkeypatch, case):
                 train(compose_cfg(*args, *TINY, "resume=true"), run)
     hook.disarm()
     resumed = train(compose_cfg(*args, *TINY, "resume=true"), run)
+    spent = time.perf_counter() - t0
     assert resumed["resumes"] == interruptions
     assert comparable(resumed) == comparable(reference)
+    # the seconds columns continue across each resume (the checkpoint's elapsed time): never back,
+    # never past the time the interrupted and resumed runs took together
+    for name in ("episodes.csv", "evals.csv"):
+        with (run / name).open(newline="") as f:
+            seconds = [float(row["seconds"]) for row in csv.DictReader(f)]
+        assert seconds == sorted(seconds) and 0 <= seconds[0] and seconds[-1] <= spent, (name, seconds[-3:], spent)
     for name in ("episodes.csv", "evals.csv"):
         assert csv_rows(run / name) == csv_rows(tmp_path / "reference" / name), name
     assert json.loads((run / "summary.json").read_text()) == resumed

@@ -315,6 +315,43 @@ def test_the_collected_frame_riding_along_gets_its_td_target_under_the_pre_updat
     assert ln.learn(torch.rand(2, ln.batch_size, generator=gen), None) is None
 
 
+def test_a_groups_progress_bar_counts_every_agents_frames(tmp_path, capfd):
+    # progress=true: one bar for the group, in frames of all its agents (3 agents x 2000 frames;
+    # the bar moves every 1000 frames)
+    train_group(_jobs(tmp_path, [0, 1, 2], "progress=true", "collector.total_frames=2000", "eval.every_frames=2000"))
+    err = capfd.readouterr().err
+    assert "6000/6000" in err and "/2000 " not in err, err[-500:]
+
+
+def test_an_episodes_accumulated_qtarget_sums_its_frames_td_targets_before_their_updates(tmp_path, monkeypatch):
+    # The paper's agent (one rover, one frame per batch): episodes.csv's qtarget of an episode is the
+    # sum over its frames of each frame's TD target under the networks as that frame was collected,
+    # i.e. before the frame's update and before a target copy made by it (every 20th update here).
+    # Reference: td_target() of each stored transition, taken as it is stored.
+    from hopper_rl.train.engine import train
+
+    seen: list[float] = []
+    store = Learners.store
+
+    def recording_store(self, moves, action):
+        out = store(self, moves, action)
+        with torch.no_grad():
+            seen.append(float(self.td_target(out[1], out[2], out[3])[0, 0]))
+        return out
+
+    monkeypatch.setattr(Learners, "store", recording_store)
+    cfg = compose_cfg(*TINY, "agent=double_dueling", "collector.total_frames=400", "agent.learning_starts=40",
+                      "agent.target_update_interval=20", "eval.every_frames=400", "env.max_steps=30")
+    train(cfg, tmp_path)
+    with (tmp_path / "episodes.csv").open(newline="") as f:
+        episodes = [(int(r["frames"]), float(r["qtarget"])) for r in csv.DictReader(f)]
+    assert len(episodes) >= 10 and len(seen) == 400
+    start = 0
+    for end, qtarget in episodes:
+        assert qtarget == pytest.approx(sum(seen[start:end]), rel=1e-5, abs=1e-6), (start, end)
+        start = end
+
+
 @pytest.mark.parametrize("slip", [0.0, 0.5])
 def test_a_stored_frame_is_the_torchrl_environments_transition(tmp_path, slip):
     # Learners.store looks every move's replay row up in a table built once: each stored field must
@@ -536,6 +573,18 @@ def test_settings_the_engine_does_not_run_are_refused_not_ignored(override):
         check_supported(compose_cfg(*fine))  # the keys the TorchRL nodes derive from may change
     with pytest.raises(HopperError, match="hydra/launcher=vectorized does not support"):
         check_supported(compose_cfg(override))
+    if override == "record.mode=spawn":  # one agent: one live viewer is what a single run wants
+        check_supported(compose_cfg(override), agents=1)
+    else:  # a hand-set node is refused for one agent too, in a single run's own words
+        with pytest.raises(HopperError, match=r"^the training engine does not support [^;]+$"):
+            check_supported(compose_cfg(override), agents=1)
+
+
+def test_a_group_refuses_a_network_it_cannot_stack():
+    from hopper_rl.errors import HopperError
+
+    with pytest.raises(HopperError, match="^a group trains MLP and dueling Q networks, not Conv1d$"):
+        StackedQNet([torch.nn.Conv1d(1, 4, 3)], "relu")
 
 
 def test_the_learners_torchrl_nodes_set_by_hand_are_what_the_engine_builds(tmp_path):
