@@ -1,8 +1,8 @@
 # @package _global_
 # A candidate for the paper's agent, repaired (issue 22 §4), NOT the repaired agent: the Fourier
 # candidate with its step size annealed to zero (experiments/repaired/README.md, "The Fourier
-# candidate", trials p8-p11). Tried on 1-2 seeds per experiment x 200 000 frames: final greedy path
-# min-energy optimal in 9 of 11 jobs, 0 of 2 on perturb4pct; not yet the full protocol.
+# candidate", trials p8-p12). Tried on 1-4 seeds per experiment x 200 000 frames: final greedy path
+# min-energy optimal in 12 of 15 jobs, 1 of 4 on perturb4pct; not yet the full protocol.
 # `+preset=repaired` is kept for a configuration that passes it (>= 9 of 10 seeds min-energy
 # optimal on each of the seven experiments). The paper's family is kept: Double DQN +
 # dueling head + PER as Table 2 (+exp=...), an MLP on the paper's `vertices` observation, one
