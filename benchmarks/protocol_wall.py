@@ -34,15 +34,16 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-EXPERIMENTS = "discrete,terrainA,terrainB,perturb1pct,perturb2pct,perturb3pct,perturb4pct"
+EXPERIMENTS = ("discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct")
 SEEDS = 10
+JOBS = len(EXPERIMENTS) * SEEDS
 
 
 def protocol(src: Path, frames: int, processes: int, sweep: Path) -> dict[str, float]:
     """One protocol run of the checkout at ``src``: wall and CPU seconds of the command, and the
     longest group's training wall (``summary.json``'s ``wall_seconds``)."""
-    args = ["-m", "hopper_rl.run", "-m", f"+exp={EXPERIMENTS}", f"seed=range({SEEDS})", "hydra/launcher=vectorized",
-            f"hydra.launcher.processes={processes}", "record.mode=off", "progress=false",
+    args = ["-m", "hopper_rl.run", "-m", f"+exp={','.join(EXPERIMENTS)}", f"seed=range({SEEDS})",
+            "hydra/launcher=vectorized", f"hydra.launcher.processes={processes}", "record.mode=off", "progress=false",
             f"collector.total_frames={frames}", f"hydra.sweep.dir={sweep}"]
     env = {**os.environ, "PYTHONPATH": str(src), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     log = sweep.with_suffix(".log")
@@ -54,9 +55,9 @@ def protocol(src: Path, frames: int, processes: int, sweep: Path) -> dict[str, f
     if os.waitstatus_to_exitcode(status) != 0:
         raise RuntimeError(f"the protocol at {src} failed:\n{log.read_text()[-2000:]}")
     summaries = [json.loads(p.read_text()) for p in sweep.rglob("summary.json")]
-    if len(summaries) != 7 * SEEDS or any(s["frames"] != frames for s in summaries):
+    if len(summaries) != JOBS or any(s["frames"] != frames for s in summaries):
         raise RuntimeError(f"the protocol at {src} wrote {len(summaries)} summaries, "
-                           f"not {7 * SEEDS} of {frames} frames")
+                           f"not {JOBS} of {frames} frames")
     return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime,
             "train": max(float(s["wall_seconds"]) for s in summaries)}
 
@@ -101,8 +102,8 @@ def main() -> None:
         "",
         f"`python benchmarks/protocol_wall.py --baseline-src <checkout of ad368da> --frames {args.frames} "
         f"--rounds {args.rounds} --processes {args.processes}`, {started:%Y-%m-%d %H:%M}–{ended:%H:%M} UTC, "
-        f"{platform.machine()}, {os.cpu_count()} cores, one torch thread per worker. 7 experiments x {SEEDS} "
-        f"seeds x {args.frames} frames through the CLI (`hydra/launcher=vectorized`, "
+        f"{platform.machine()}, {os.cpu_count()} cores, one torch thread per worker. {len(EXPERIMENTS)} "
+        f"experiments x {SEEDS} seeds x {args.frames} frames through the CLI (`hydra/launcher=vectorized`, "
         f"{args.processes} worker processes, `record.mode=off`), each engine a fresh command per round, "
         "the order swapped from round to round.",
         "",
