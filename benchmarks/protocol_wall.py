@@ -34,7 +34,12 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-EXPERIMENTS = ("discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct")
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from hopper_rl.config import PAPER_EXPERIMENTS  # noqa: E402
+
+EXPERIMENTS = PAPER_EXPERIMENTS
 SEEDS = 10
 JOBS = len(EXPERIMENTS) * SEEDS
 

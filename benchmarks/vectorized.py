@@ -45,10 +45,11 @@ from tensordict import TensorDict  # noqa: E402
 from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer  # noqa: E402
 
 from hopper_rl.agents.batched import BatchedPrioritizedSampler  # noqa: E402
+from hopper_rl.config import PAPER_EXPERIMENTS  # noqa: E402
 from hopper_rl.train.engine import Job, train_group  # noqa: E402
 from hopper_rl.train.inputs import prepare  # noqa: E402
 
-EXPERIMENTS = ["discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct"]
+EXPERIMENTS = list(PAPER_EXPERIMENTS)
 PROTOCOL_FRAMES = 7 * 10 * 200_000
 
 

@@ -47,6 +47,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from analysis.stats import fisher_exact_p, mann_whitney_p  # noqa: E402
+from hopper_rl.config import PAPER_EXPERIMENTS  # noqa: E402
 
 try:
     from lifelines import KaplanMeierFitter
@@ -58,7 +59,7 @@ except ImportError as exc:  # one line, never a traceback: the extra is not part
     raise SystemExit(f"error: experiments/verdict.py needs the stats extra ({exc.name} missing): "
                      "make setup-stats, or pip install -e '.[stats]'") from None
 
-PROTOCOL = ["discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct"]
+PROTOCOL = list(PAPER_EXPERIMENTS)
 PERTURBED = PROTOCOL[3:]
 PAPER_WINDOW = (109_978, 180_504)  # Table 3: the paper's first successes on B + 1-4 % (one run each)
 PAPER_EPISODES = (4_296, 7_665)  # Table 3: the paper's converged episodes

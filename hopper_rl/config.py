@@ -11,6 +11,10 @@ from omegaconf import DictConfig
 
 CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "conf")
 
+# The paper's seven experiments (its Figs. 9-21, Table 3), as `+exp=` names in the order its tables
+# list them: the protocol, the verdict, the search and the benchmarks all run or read these.
+PAPER_EXPERIMENTS = ("discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct")
+
 # Top-level config groups/keys that change how a run is shown, recorded, checkpointed, resumed or
 # threaded, never what it learns. The one list: a resume may change them (train/checkpoint.py),
 # and analysis does not split runs into conditions by them (analysis/load.py, which also sets the

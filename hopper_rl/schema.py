@@ -165,6 +165,23 @@ class FileTerrain(TerrainBase):  # terrain=file
     path: str | None = MISSING
 
 
+@dataclass
+class Function:  # a Hydra node that instantiates to a function: the callable with no arguments bound
+    _target_: str = MISSING
+    _partial_: bool = MISSING
+
+
+@dataclass
+class GeneratedTerrain(TerrainBase):  # terrain=generated (hopper_rl.terrain.generated)
+    index: int = MISSING  # which task of the split
+    split: str = MISSING  # test | train
+    height: int | None = MISSING
+    width: int | None = MISSING
+    family: str | None = MISSING  # null: any family
+    seed: int = MISSING  # the distribution's seed
+    accept: Function = field(default_factory=Function)  # the oracle's reachability check
+
+
 # The terrain's own checks are its generator's (hopper_rl.terrain: the map, the cells): they need
 # the map, so make_terrain makes them.
 
@@ -559,7 +576,7 @@ class RunConfig:
     list names it first), so that a top-level key it lacks (``sed=1``) or a scalar of the wrong type
     (``seed=x``, ``progress=maybe``) fails while composing, as in the groups. Its fields are in
     the order the config composed to before it was typed (``.hydra/config.yaml`` reads the same).
-    ``terrain``, ``replay`` and ``agent`` are typed by the option chosen (five terrain schemas, two
+    ``terrain``, ``replay`` and ``agent`` are typed by the option chosen (six terrain schemas, two
     replay ones: no one type here), which names its own schema, so ``Any`` here swallows nothing
     (tests/test_config_schema.py checks that every group node composes onto a dataclass)."""
 
@@ -662,6 +679,7 @@ class PretrainConfig(RunConfig):  # conf/pretrain.yaml
 @dataclass
 class Search:  # conf/search.yaml: one trial's seeds x maps (hopper_rl/search.py)
     exps: list[str] = MISSING
+    generated: list[int] = MISSING  # +exp=generated terrain.index=i
     seeds: int = MISSING
     first_seed: int = MISSING
     frames: int = MISSING
@@ -699,6 +717,7 @@ SCHEMAS: dict[tuple[str, str], type] = {
     (f"{GROUP}/terrain", "discrete_paper"): DiscretePaperTerrain,
     (f"{GROUP}/terrain", "body"): BodyTerrain,
     (f"{GROUP}/terrain", "file"): FileTerrain,
+    (f"{GROUP}/terrain", "generated"): GeneratedTerrain,
     (f"{GROUP}/agent", "dqn"): DQNAgent,
     (f"{GROUP}/agent", "tabular"): TabularAgent,
     (f"{GROUP}/replay", "uniform"): UniformReplay,

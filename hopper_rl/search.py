@@ -3,7 +3,8 @@
     python -m hopper_rl.search agent.lr=0.001 search.objective=g1       # one trial, its score printed
     python -m hopper_rl.search -m hydra/sweeper=repaired                 # the Optuna search (extra: search)
 
-A trial trains ``search.seeds`` seeds on each map of ``search.exps`` (``+exp=`` names) as **one
+A trial trains ``search.seeds`` seeds on each map of ``search.exps`` (``+exp=`` names) and of
+``search.generated`` (indices of ``+exp=generated``: maps no experiment has) as **one
 vectorised group** in the one engine (:func:`hopper_rl.train.engine.train_group`): its jobs differ
 only in seed and terrain, so the 3 seeds x 2 maps of a trial cost one group's time, not six runs'.
 Every other override of the trial (the sweeper's parameters, or the command line's) applies to
@@ -51,6 +52,10 @@ OBJECTIVES: dict[str, list[str]] = {
     # γ = 0.98 with the move rewards x10 and no step cost: the discount is the tie-break (contracting,
     # unlike γ = 1, where TD errors can hold a loop's values up), min-energy on all seven experiments
     "g098x10": ["agent.gamma=0.98", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
+    # the same with γ = 0.995: still contracting, and its optimum is the min-energy route on the seven
+    # experiments and on all of the first 100 generated maps, where g098x10's is on 91
+    # (objectives.md: the discount's pull towards fewer steps outweighs a detour's saving there)
+    "g0995x10": ["agent.gamma=0.995", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
 }
 REACHED_WEIGHT = 0.01  # the tie-break's weight (module docstring)
 TRIAL = "trial.json"
@@ -66,9 +71,9 @@ def job_overrides(cfg: DictConfig, task: list[str]) -> list[str]:
         hint = closest(str(s.objective), list(OBJECTIVES))
         raise HopperError(f"search.objective must be one of {', '.join(OBJECTIVES)}, got {s.objective!r}"
                           + (f"; did you mean {hint}?" if hint else ""))
-    if int(s.seeds) < 1 or not list(s.exps):
-        raise HopperError(f"a trial needs search.seeds >= 1 and at least one map in search.exps, got "
-                          f"{s.seeds} and {list(s.exps)}")
+    if int(s.seeds) < 1 or not (list(s.exps) or list(s.generated)):
+        raise HopperError(f"a trial needs search.seeds >= 1 and at least one map in search.exps or search.generated, "
+                          f"got {s.seeds}, {list(s.exps)} and {list(s.generated)}")
     forwarded = []
     for o in task:
         key = o.split("=", 1)[0]
@@ -139,20 +144,29 @@ def main(cfg: DictConfig) -> float:
     s = cfg.search
     from hopper_rl.train.inputs import prepare
 
+    # the maps: each +exp name, then each generated map (+exp=generated terrain.index=i: maps no
+    # experiment has, to check a setting on maps it was not tuned on)
+    maps = [(str(exp), [f"+exp={exp}"]) for exp in s.exps]
+    maps += [(f"generated{int(i)}", ["+exp=generated", f"terrain.index={int(i)}"]) for i in s.generated]
     jobs_cfg = []
-    for exp in s.exps:
+    for name, choice in maps:
         for seed in range(int(s.first_seed), int(s.first_seed) + int(s.seeds)):
             job_cfg = compose(config_name="config", overrides=[
-                f"+exp={exp}", f"seed={seed}", *overrides, f"collector.total_frames={int(s.frames)}",
+                *choice, f"seed={seed}", *overrides, f"collector.total_frames={int(s.frames)}",
                 "record.mode=off", "progress=false"])
-            jobs_cfg.append((f"{exp}/seed{seed}", job_cfg))
+            jobs_cfg.append((f"{name}/seed{seed}", job_cfg))
     import torch
 
-    from hopper_rl.train.engine import Job, train_group
+    from hopper_rl.train.engine import Job, TrainingInterrupted, train_group
 
     torch.set_num_threads(int(cfg.threads))
     jobs = [Job(c, trial_dir / name, name, prepare(c)) for name, c in jobs_cfg]
-    summaries = train_group(jobs)
+    try:
+        summaries = train_group(jobs)
+    except TrainingInterrupted as exc:  # SIGINT/SIGTERM: each job saved a resumable checkpoint
+        where = f"hydra.sweep.dir={hc.sweep.dir}" if hc.mode == RunMode.MULTIRUN else f"hydra.run.dir={trial_dir}"
+        print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true", file=sys.stderr)
+        sys.exit(exc.exit_code)
     result = score(summaries)
     late = [late_optimal(trial_dir / name / "evals.csv", int(s.frames)) for name, _ in jobs_cfg]
     known = [v for v in late if v is not None]

@@ -152,8 +152,8 @@ def _cli(module: str, *args: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("args,line", [
     (("agent.lrr=0.1",), "error: Could not override 'agent.lrr': Key 'lrr' not in 'DQNAgent'; did you mean agent.lr?"),
-    (("terrain=b",), "error: terrain=b: no such option (options: A, B, body, discrete, discrete_paper, file); "
-                     "did you mean terrain=B?"),
+    (("terrain=b",), "error: terrain=b: no such option (options: A, B, body, discrete, discrete_paper, file, "
+                     "generated); did you mean terrain=B?"),
     (("agent=dueling_double",), "error: agent=dueling_double: no such option (options: double, double_dueling, "
                                 "dqn, dueling, fast, tabular); did you mean agent=double_dueling?"),
     (("env.num_envs=x",), "error: Error merging override env.num_envs=x: Value 'x' of type 'str' could not be "

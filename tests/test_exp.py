@@ -29,9 +29,10 @@ EXPERIMENTS = {
 
 
 def test_every_exp_file_is_listed():
-    # body_*: windows on real bodies (issue 14), tested in tests/test_body.py
+    # body_*: windows on real bodies (issue 14), tested in tests/test_body.py; generated: maps the
+    # paper never drew (no fixed start or goal), tested in tests/test_generated_terrain.py
     files = {p.stem for p in (Path(CONFIG_DIR) / "exp").glob("*.yaml") if not p.stem.startswith("body_")}
-    assert files == set(EXPERIMENTS)
+    assert files - {"generated"} == set(EXPERIMENTS)
     for name in files:
         assert (Path(CONFIG_DIR) / "exp" / f"{name}.yaml").read_text().startswith("# @package _global_")
 

@@ -52,8 +52,8 @@ def _expected(command: tuple[str, ...]) -> dict:
 
 def test_the_snapshot_covers_every_name():
     assert set(BEFORE["configs"]) == {key(c) for c in COMMANDS}
-    # every +exp name of the release before (plus the new one, +exp=perturb) is in the snapshot
-    names = {p.stem for p in (Path(CONFIG_DIR) / "exp").glob("*.yaml")} - {"perturb"}
+    # every +exp name of the release before (plus the new ones, +exp=perturb and +exp=generated) is in the snapshot
+    names = {p.stem for p in (Path(CONFIG_DIR) / "exp").glob("*.yaml")} - {"perturb", "generated"}
     assert {f"+exp={n}" for n in names} <= set(BEFORE["configs"])
 
 

@@ -5,8 +5,10 @@ is Optuna's search over it (the search extra, ``make test-search``)."""
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -34,9 +36,10 @@ def test_a_trial_forwards_its_overrides_and_expands_the_objective_and_width():
 
 @pytest.mark.parametrize(("overrides", "task", "says"), [
     (("search.objective=g099goal1",), [],
-     "search.objective must be one of paper, g1, g099_goal1, g1x10, g098x10, got 'g099goal1'; "
+     "search.objective must be one of paper, g1, g099_goal1, g1x10, g098x10, g0995x10, got 'g099goal1'; "
      "did you mean g099_goal1?"),
     (("search.seeds=0",), [], "a trial needs search.seeds >= 1"),
+    (("search.exps=[]",), [], "at least one map in search.exps or search.generated"),
     ((), ["seed=3"], "seed is set by the trial"),
     ((), ["+exp=terrainA"], "+exp is set by the trial"),
     ((), ["collector.total_frames=10"], "collector.total_frames is set by the trial"),
@@ -109,21 +112,23 @@ def test_late_optimal_counts_the_last_quarters_min_energy_evaluations(tmp_path):
 def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "search.frames=600", "search.seeds=2",
                         "search.first_seed=4", "search.objective=g099_goal1", "search.width=8", "agent.lr=0.004",
-                        f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+                        "search.generated=[3]", f"hydra.run.dir={tmp_path}"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     trial = json.loads((tmp_path / "trial.json").read_text())
     names = [j["job"] for j in trial["per_job"]]
-    assert names == ["discrete/seed4", "discrete/seed5", "terrainB/seed4", "terrainB/seed5"]
+    assert names == ["discrete/seed4", "discrete/seed5", "terrainB/seed4", "terrainB/seed5",
+                     "generated3/seed4", "generated3/seed5"]
     summaries = [json.loads((tmp_path / n / "summary.json").read_text()) for n in names]
     # the score from the runs' own summaries, recomputed here
-    optimal = sum(bool(x["optimal"]) for x in summaries) / 4
-    reached = sum(bool(x["greedy"]["reached"]) for x in summaries) / 4
+    optimal = sum(bool(x["optimal"]) for x in summaries) / 6
+    reached = sum(bool(x["greedy"]["reached"]) for x in summaries) / 6
     assert trial["score"] == pytest.approx(optimal + REACHED_WEIGHT * reached)
     assert f"score {trial['score']:.4f}" in r.stderr
     # the late evaluations' optimal fraction, per job from its evals.csv, and their mean
     late = [late_optimal(tmp_path / n / "evals.csv", 600) for n in names]
     assert [j["late_optimal"] for j in trial["per_job"]] == late and None not in late
-    assert trial["late_optimal_rate"] == pytest.approx(sum(late) / 4)
+    assert trial["late_optimal_rate"] == pytest.approx(sum(late) / 6)
     for name, x in zip(names, summaries, strict=True):
         assert x["frames"] == 600 and x["seed"] == int(name[-1])
         cfg = torch.load(tmp_path / name / "checkpoint.pt", weights_only=True)["config"]
@@ -131,7 +136,30 @@ def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path
         assert cfg["agent"]["gamma"] == 0.99 and cfg["agent"]["lr"] == 0.004 and cfg["agent"]["hidden"] == [8, 8]
         assert cfg["agent"]["learning_reward"] == {"move_scale": 1.0, "step_cost": 0.0, "goal": 1.0, "hazard": -5.0}
         assert cfg["env"]["reward"]["goal"] == 10.0  # the scored reward is the environment's, unchanged
-    assert summaries[0]["oracle"]["min_energy_path"] != summaries[2]["oracle"]["min_energy_path"]  # two maps
+    paths = {json.dumps(summaries[i]["oracle"]["min_energy_path"]) for i in (0, 2, 4)}
+    assert len(paths) == 3  # three maps
+    generated = torch.load(tmp_path / names[4] / "checkpoint.pt", weights_only=True)["config"]["terrain"]
+    assert (generated["_target_"], generated["index"]) == ("hopper_rl.terrain.generated", 3)
+
+
+def test_an_interrupted_trial_says_how_to_continue_and_resumes_to_its_frames(tmp_path):
+    cmd = [sys.executable, "-m", "hopper_rl.search", "search.frames=2000", "search.seeds=1", "search.width=8",
+           f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not (tmp_path / "terrainB" / "seed0" / "evals.csv").is_file() and time.monotonic() < deadline:
+        time.sleep(0.2)  # training has started: both jobs' files are written before the first frame
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 128 + signal.SIGTERM and "Traceback" not in err, err[-2000:]
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("interrupted: ") and line.endswith(f"hydra.run.dir={tmp_path} resume=true"), line
+    assert not (tmp_path / TRIAL).exists()
+    r = subprocess.run([*cmd, "resume=true"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for job in ("discrete/seed0", "terrainB/seed0"):
+        assert json.loads((tmp_path / job / "summary.json").read_text())["frames"] == 2000
+    assert json.loads((tmp_path / TRIAL).read_text())["jobs"] == 2
 
 
 def test_a_bad_trial_setting_is_one_line_and_exit_2(tmp_path):

@@ -27,8 +27,9 @@ sys.path.insert(0, str(ROOT / "experiments" / "protocol"))
 from readings import behaviour  # noqa: E402
 
 from analysis.stats import fisher_exact_p, mann_whitney_p  # noqa: E402
+from hopper_rl.config import PAPER_EXPERIMENTS  # noqa: E402
 
-EXPERIMENTS = ["discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct"]
+EXPERIMENTS = list(PAPER_EXPERIMENTS)
 OLD_AGENT = "the paper's agent"
 
 

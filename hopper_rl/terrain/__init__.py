@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hopper_rl.errors import HopperError
 from hopper_rl.terrain.conversion import altitude_to_levels, distances_to_levels, sea_level
+from hopper_rl.terrain.distribution import generated
 from hopper_rl.terrain.files import from_file, load_levels
 from hopper_rl.terrain.generators import discrete, discrete_paper, perturb, surface_a, surface_b
 from hopper_rl.terrain.level_map import Cell, Terrain
@@ -23,6 +24,7 @@ __all__ = [
     "discrete_paper",
     "distances_to_levels",
     "from_file",
+    "generated",
     "load_levels",
     "make_terrain",
     "perturb",

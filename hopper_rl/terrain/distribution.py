@@ -26,7 +26,7 @@ oracle sits above this layer, so the caller passes it in as ``accept``.
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -232,3 +232,27 @@ class Distribution:
         """Tasks ``start .. start + count - 1`` of ``split``."""
         excluded = set(exclude)
         return [self.draw(split, i, accept, exclude=excluded, **kwargs) for i in range(start, start + count)]
+
+
+def generated(
+    index: int,
+    accept: Callable[[Terrain], bool],
+    split: str = "test",
+    height: int | None = 30,
+    width: int | None = 30,
+    family: str | None = None,
+    seed: int = 0,
+    start: Sequence[int] | None = None,
+    goal: Sequence[int] | None = None,
+) -> Terrain:
+    """``terrain=generated``: task ``index`` of the distribution's ``split`` as one map to train on
+    (maps none of the paper's experiments, nor any tuning, has seen: the repaired agent's check on
+    maps it was not tuned on). ``accept`` is the config's (the oracle's reachability: this layer
+    sits below the oracle, so Hydra passes it in). A given ``start``/``goal`` replaces the drawn
+    one and is checked like any other map's when the run's inputs are prepared."""
+    if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+        raise HopperError(f"terrain.index must be an integer >= 0, got {index!r}")
+    dist = Distribution(seed=seed) if family is None else Distribution(seed=seed, families=(family,))
+    t = dist.draw(split, index, accept, height=height, width=width)
+    return Terrain(t.levels, tuple(t.start if start is None else start), tuple(t.goal if goal is None else goal),
+                   name=f"{split}{index}-{t.name}")
