@@ -9,6 +9,7 @@ from helpers import TINY, compose_cfg
 from omegaconf import OmegaConf
 
 from hopper_rl.agents.learning import learning_rewards
+from hopper_rl.config import PAPER_EXPERIMENTS
 from hopper_rl.env import make_rewards
 from hopper_rl.oracle import build_model, min_energy_path, path_energy, value_iteration
 from hopper_rl.search import OBJECTIVES
@@ -16,12 +17,13 @@ from hopper_rl.terrain import make_terrain
 from hopper_rl.train.engine import check_supported, train
 from hopper_rl.train.inputs import validate
 
-SEVEN = ("discrete", "terrainA", "terrainB", "perturb1pct", "perturb2pct", "perturb3pct", "perturb4pct")
+SEVEN = PAPER_EXPERIMENTS
 # the trial experiments/repaired/README.md reports ("The Fourier candidate"): hopper_rl.search with
 # search.objective=g098x10 search.width=256 and these overrides
 TRIAL = ["agent.fourier_octaves=6", "agent.optimizer=adam", "agent.lr=0.0005", "agent.target_update_interval=1000",
          "agent.batch_size=64", "env.start_mode=random", "env.max_steps=100", "eval.max_steps=1000",
-         "agent.eps_anneal_steps=30000", "agent.lr_end=0.0", "agent.lr_anneal_steps=200000"]  # p8 .. p11
+         "agent.eps_anneal_steps=30000", "agent.lr_end=0.0", "agent.lr_anneal_steps=200000",
+         "replay.size=200000"]  # p14 .. p18 and p20 (p8 .. p13 without the last)
 
 
 @pytest.mark.parametrize("exp", ["discrete", "terrainB"])

@@ -1,8 +1,11 @@
 # @package _global_
 # A candidate for the paper's agent, repaired (issue 22 §4), NOT the repaired agent: the Fourier
-# candidate with its step size annealed to zero (experiments/repaired/README.md, "The Fourier
-# candidate", trials p8-p12). Tried on 1-4 seeds per experiment x 200 000 frames: final greedy path
-# min-energy optimal in 12 of 15 jobs, 1 of 4 on perturb4pct; not yet the full protocol.
+# candidate with its step size annealed to zero and a replay memory of every frame
+# (experiments/repaired/README.md, "The Fourier candidate", trials p8-p20). Tried with this setting
+# on 2-4 seeds per experiment x 200 000 frames (p14-p18): final greedy path min-energy optimal in
+# 15 of 16 jobs (perturb1pct 1 of 2), and on the 4 generated maps tried; not yet the full protocol. Its objective (γ 0.98) is the min-energy route's on the
+# seven experiments but not on every map: on 91 of the first 100 generated maps
+# (experiments/repaired/objectives.md).
 # `+preset=repaired` is kept for a configuration that passes it (>= 9 of 10 seeds min-energy
 # optimal on each of the seven experiments). The paper's family is kept: Double DQN +
 # dueling head + PER as Table 2 (+exp=...), an MLP on the paper's `vertices` observation, one
@@ -41,3 +44,10 @@ env:
 
 eval:
   max_steps: 1000           # the greedy path is still followed up to 1000 moves from the map's start
+
+replay:
+  # 5. a replay memory that keeps every frame of the run (Table 2: 20 000). With 20 000 the annealed
+  #    step fits the start's values to the last tenth of the run, a window that keeps moving;
+  #    perturb4pct's route, whose first decisions differ by 0.01-0.03, converged in 1 of 4 seeds
+  #    with it and in 4 of 4 with every frame kept (p14, p15)
+  size: ${collector.total_frames}
