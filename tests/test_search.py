@@ -146,9 +146,10 @@ def test_an_interrupted_trial_says_how_to_continue_and_resumes_to_its_frames(tmp
     cmd = [sys.executable, "-m", "hopper_rl.search", "search.frames=2000", "search.seeds=1", "search.width=8",
            f"hydra.run.dir={tmp_path}"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 300
-    while not (tmp_path / "terrainB" / "seed0" / "evals.csv").is_file() and time.monotonic() < deadline:
-        time.sleep(0.2)  # training has started: both jobs' files are written before the first frame
+    evals, deadline = tmp_path / "terrainB" / "seed0" / "evals.csv", time.monotonic() + 300
+    # a first evaluation row: training (and its signal handler) has started, 1000 frames are left
+    while not (evals.is_file() and len(evals.read_text().splitlines()) > 1) and time.monotonic() < deadline:
+        time.sleep(0.1)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 128 + signal.SIGTERM and "Traceback" not in err, err[-2000:]
