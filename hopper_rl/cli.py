@@ -18,6 +18,7 @@ from dataclasses import fields, is_dataclass
 from typing import Any
 
 from hydra.errors import HydraException, MissingConfigException
+from hydra.types import RunMode
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
@@ -71,6 +72,13 @@ def one_line(exc: BaseException) -> str:
                 message += "".join(f"; {line}" for line in lines[1:2])
         return message
     return " ".join(lines)
+
+
+def continue_hint(hc: Any, run_dir: Any) -> str:
+    """How to continue an interrupted run (``hc``: its HydraConfig): the same command in the same
+    directory (the sweep's in a multirun) with ``resume=true``."""
+    where = f"hydra.sweep.dir={hc.sweep.dir}" if hc.mode == RunMode.MULTIRUN else f"hydra.run.dir={run_dir}"
+    return f"to continue, run the same command with {where} resume=true"
 
 
 def run_entry(main: Callable[[], Any]) -> None:

@@ -29,6 +29,7 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
+from hopper_rl.cli import continue_hint
 from hopper_rl.errors import EXIT_BAD_INPUT, HopperError, exit_on_error
 from hopper_rl.jsonfile import write_json
 
@@ -96,9 +97,7 @@ def main(cfg: DictConfig) -> dict | None:
             # the one training engine (hopper_rl.train.engine): a run is a group of one
             summary = train(cfg, run_dir, run_name, inputs)
         except TrainingInterrupted as exc:
-            where = f"hydra.sweep.dir={hc.sweep.dir}" if multirun else f"hydra.run.dir={run_dir}"
-            print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true",
-                  file=sys.stderr)
+            print(f"interrupted: {exc}; {continue_hint(hc, run_dir)}", file=sys.stderr)
             if multirun and os.environ.get("SUBMITIT_FOLDER"):
                 # A job in a process of its own on a cluster (submitit: Slurm or local), pre-empted
                 # alone (`scancel --signal=TERM`): the other jobs run on regardless. Ending normally

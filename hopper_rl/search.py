@@ -35,7 +35,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from hopper_rl.cli import closest
+from hopper_rl.cli import closest, continue_hint
 from hopper_rl.errors import HopperError, exit_on_error
 from hopper_rl.jsonfile import write_json
 
@@ -164,8 +164,7 @@ def main(cfg: DictConfig) -> float:
     try:
         summaries = train_group(jobs)
     except TrainingInterrupted as exc:  # SIGINT/SIGTERM: each job saved a resumable checkpoint
-        where = f"hydra.sweep.dir={hc.sweep.dir}" if hc.mode == RunMode.MULTIRUN else f"hydra.run.dir={trial_dir}"
-        print(f"interrupted: {exc}; to continue, run the same command with {where} resume=true", file=sys.stderr)
+        print(f"interrupted: {exc}; {continue_hint(hc, trial_dir)}", file=sys.stderr)
         sys.exit(exc.exit_code)
     result = score(summaries)
     late = [late_optimal(trial_dir / name / "evals.csv", int(s.frames)) for name, _ in jobs_cfg]
