@@ -157,12 +157,17 @@ def main(cfg: DictConfig) -> float:
             jobs_cfg.append((f"{name}/seed{seed}", job_cfg))
     import torch
 
-    from hopper_rl.train.engine import Job, TrainingInterrupted, train_group
+    from hopper_rl.train.engine import Job, TrainingInterrupted, job_status, train_group
 
     torch.set_num_threads(int(cfg.threads))
     jobs = [Job(c, trial_dir / name, name, prepare(c)) for name, c in jobs_cfg]
+    # job_status reads each job's directory first, as every launcher does: resume=true continues the
+    # interrupted group from its checkpoints (a finished job is not trained again), and a fresh
+    # start where an unfinished run lies is refused instead of overwriting it
+    finished = [job_status(j) for j in jobs]
     try:
-        summaries = train_group(jobs)
+        trained = iter(train_group([j for j, done in zip(jobs, finished, strict=True) if done is None]))
+        summaries = [done if done is not None else next(trained) for done in finished]
     except TrainingInterrupted as exc:  # SIGINT/SIGTERM: each job saved a resumable checkpoint
         print(f"interrupted: {exc}; {continue_hint(hc, trial_dir)}", file=sys.stderr)
         sys.exit(exc.exit_code)

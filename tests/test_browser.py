@@ -102,7 +102,7 @@ def test_sweep_recording_renders_in_web_viewer(tmp_path, viewer_assets):
     r = run_module("analysis.view", str(d))
     assert r.returncode == 0, r.stderr[-2000:]
     png = tmp_path / "sweep.png"
-    info = screenshot_rrd(d / "sweep.rrd", png, viewer_assets, max_wait_s=120)
+    info = screenshot_rrd(d / "sweep.rrd", png, viewer_assets)
     assert info["stable"], f"the viewer never settled: {info}"
     assert not info["errors"], info["errors"]
     img = np.asarray(Image.open(png).convert("RGB"))

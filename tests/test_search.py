@@ -156,10 +156,19 @@ def test_an_interrupted_trial_says_how_to_continue_and_resumes_to_its_frames(tmp
     line = err.strip().splitlines()[-1]
     assert line.startswith("interrupted: ") and line.endswith(f"hydra.run.dir={tmp_path} resume=true"), line
     assert not (tmp_path / TRIAL).exists()
+    before = evals.read_text()
+    # forgetting resume=true is refused on one line, and the interrupted run is left as it was
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0, r.stderr[-2000:]
+    assert "resume=true" in r.stderr and evals.read_text() == before
     r = subprocess.run([*cmd, "resume=true"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     for job in ("discrete/seed0", "terrainB/seed0"):
-        assert json.loads((tmp_path / job / "summary.json").read_text())["frames"] == 2000
+        summary = json.loads((tmp_path / job / "summary.json").read_text())
+        # continued, not started again: a fresh run to 2000 frames would have resumes 0 and
+        # rewrite the rows written before the signal
+        assert summary["frames"] == 2000 and summary["resumes"] == 1, summary
+    assert evals.read_text().startswith(before)
     assert json.loads((tmp_path / TRIAL).read_text())["jobs"] == 2
 
 

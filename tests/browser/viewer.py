@@ -93,9 +93,14 @@ def screenshot_rrd(
     assets: pathlib.Path,
     *,
     settle_s: float = 4.0,
-    max_wait_s: float = 60.0,
+    max_wait_s: float = 300.0,
 ) -> dict:
     """Open ``rrd`` in the web viewer, wait until it renders stably, save ``out_png``.
+
+    ``max_wait_s`` is a budget, not a measurement: SwiftShader renders on the CPU, so a busy machine
+    slows it. Beside two CPU-bound processes on 2 cores (CI runs the default suite beside this test)
+    one screenshot took ~20 s and test_browser.py's recording settled at 71 s, past the 60 s this
+    once allowed.
 
     Returns timings and what the page did: ``started_s`` (until ``window._handle``), ``total_s``,
     ``stable`` (two identical consecutive shots), ``blocked`` (external requests aborted),
