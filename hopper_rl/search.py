@@ -118,6 +118,11 @@ def score(summaries: list[dict]) -> dict:
 LATE = 0.25  # late_optimal: the evaluations in the last quarter of a job's frames
 
 
+def optimal_row(row: dict) -> bool:
+    """Whether an ``evals.csv`` row's greedy path is min-energy optimal (reached, energy gap 0)."""
+    return row["reached"] == "1" and row["energy_gap"] != "" and abs(float(row["energy_gap"])) < 1e-9
+
+
 def late_optimal(evals_csv: Path, frames: int, late: float = LATE) -> float | None:
     """The fraction of a job's greedy evaluations after ``(1 - late) * frames`` whose path is
     min-energy optimal (reached, energy gap 0), from its ``evals.csv``; None without one.
@@ -130,8 +135,7 @@ def late_optimal(evals_csv: Path, frames: int, late: float = LATE) -> float | No
     rows = [r for r in csv.DictReader(evals_csv.open()) if int(r["frames"]) > (1 - late) * frames]
     if not rows:
         return None
-    good = sum(r["reached"] == "1" and r["energy_gap"] != "" and abs(float(r["energy_gap"])) < 1e-9 for r in rows)
-    return good / len(rows)
+    return sum(map(optimal_row, rows)) / len(rows)
 
 
 @hydra.main(config_path="../conf", config_name="search", version_base="1.3")

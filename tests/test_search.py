@@ -109,6 +109,25 @@ def test_late_optimal_counts_the_last_quarters_min_energy_evaluations(tmp_path):
     assert late_optimal(tmp_path / "evals.csv", 1000) is None
 
 
+def test_trial_rows_reads_each_jobs_evaluations(tmp_path):
+    sys.path.insert(0, str(ROOT / "experiments" / "repaired"))
+    from trial_rows import report
+
+    head = "episode,frames,seconds,reached,energy,steps,discounted_return,energy_gap,value_change,path\n"
+    for job, rows in [("terrainB/seed1", [(500, 1, 0.0), (1000, 0, None), (1500, 1, 0.0), (2000, 1, 0.15)]),
+                      ("generated9/seed0", [(500, 0, None), (1000, 0, None)])]:
+        (tmp_path / job).mkdir(parents=True)
+        (tmp_path / job / "evals.csv").write_text(head + "".join(
+            f"1,{f},0.1,{r},{'' if g is None else 0.4 + g},3,0.0,{'' if g is None else g},0.1,\"[]\"\n"
+            for f, r, g in rows))
+    text = report([tmp_path], frames=2000, last=2)
+    name = tmp_path.name
+    assert f"| `{name}` | terrainB, seed 1 | reaches the goal (+0.15) | 2 | 1 | 500 |" in text
+    assert f"| `{name}` | generated9, seed 0 (at 1 000 frames) | does not reach the goal | 0 | 0 | — |" in text
+    # from the middle of the run on (frames > 1000): optimal at 1500, dearer at 2000
+    assert f"{name} terrainB/1" in text and text.split(f"{name} terrainB/1")[1].split()[0] == "O."
+
+
 def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "search.frames=600", "search.seeds=2",
                         "search.first_seed=4", "search.objective=g099_goal1", "search.width=8", "agent.lr=0.004",
