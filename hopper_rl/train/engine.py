@@ -620,9 +620,12 @@ def train_group(jobs: list[Job]) -> list[dict]:
             learners.load_states([j.resume for j in jobs])
         except RESTORE_ERRORS as exc:
             raise damaged(jobs[0].run_dir / CHECKPOINT, exc) from None
-    logs = _open_logs(jobs)
+    logs: list[AgentLog] = []
     try:
         with StopOnSignal() as stop:
+            # the run files open under the handler: a signal from the moment they exist stops the
+            # group at its first batch with a resumable checkpoint, never half-written files
+            logs = _open_logs(jobs)
             run = _GroupRun(jobs, rovers, learners, logs, stop)
             if states is not None:
                 run.load_states(states)
