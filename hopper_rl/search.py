@@ -179,7 +179,8 @@ def main(cfg: DictConfig) -> float:
     late = [late_optimal(trial_dir / name / "evals.csv", int(s.frames)) for name, _ in jobs_cfg]
     known = [v for v in late if v is not None]
     write_json(trial_dir / TRIAL, {
-        **result, "overrides": overrides, "frames": int(s.frames),
+        # the trial's settings: how it was run (resume=true) is not one of them
+        **result, "overrides": [o for o in overrides if o.split("=", 1)[0] != "resume"], "frames": int(s.frames),
         "late_optimal_rate": sum(known) / len(known) if known else None,
         "per_job": [{"job": name, "reached": bool(x["greedy"]["reached"]), "optimal": bool(x["optimal"]),
                      "energy": x["greedy"]["energy"], "first_success": x["first_success"], "late_optimal": v}

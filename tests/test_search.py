@@ -188,7 +188,8 @@ def test_an_interrupted_trial_says_how_to_continue_and_resumes_to_its_frames(tmp
         # rewrite the rows written before the signal
         assert summary["frames"] == 2000 and summary["resumes"] == 1, summary
     assert evals.read_text().startswith(before)
-    assert json.loads((tmp_path / TRIAL).read_text())["jobs"] == 2
+    trial = json.loads((tmp_path / TRIAL).read_text())
+    assert trial["jobs"] == 2 and not any(o.startswith("resume") for o in trial["overrides"]), trial
 
 
 def test_a_bad_trial_setting_is_one_line_and_exit_2(tmp_path):
