@@ -5,7 +5,8 @@ value iteration on the reward the agent would learn from, and the energy (env.re
 one) of its greedy path against the min-energy path. Only the oracle runs here, to choose what a
 repaired agent should learn; nothing of it enters training.
 
-    python experiments/repaired/objectives.py [--md experiments/repaired/objectives.md] [--generated 100]
+    python experiments/repaired/objectives.py [--md experiments/repaired/objectives.md] [--generated 100] \
+        [--gap-maps 9 10 22]
 
 ``--generated N`` adds a column: on how many of the generated maps ``terrain=generated``
 ``terrain.index=0..N-1`` (the terrain distribution's held-out test split, 30 x 30: maps no search
@@ -60,10 +61,52 @@ def excess_energy(task: tuple, gamma: float, spec) -> float | None:
     return None if energy is None else round(energy - minimum, 9)
 
 
+# the learnable side of the choice: the x10 objectives that are exact on the seven experiments, all
+# with goal 10, so their gaps are in the same units (γ, learning reward)
+GAP_OBJECTIVES = [(0.98, (10, 0, 10, -5)), (0.99, (10, 0, 10, -5)), (0.995, (10, 0, 10, -5)),
+                  (0.999, (10, 0, 10, -5)), (1.0, (10, 0.01, 10, -5))]
+
+
+def route_gaps(task: tuple, gamma: float, spec) -> tuple[float, float] | None:
+    """The smallest decision gap along the objective's own optimal route on ``task``, and the gap
+    at its start: V*(s) minus the best non-optimal action's Q*(s, ·) (actions within 1e-9 of the
+    best tie). What a learner's errors must stay under for its greedy path to follow the route
+    (experiments/mechanism/README.md); None if the route does not reach the goal."""
+    terrain, rewards, off_map, _, _ = task
+    agent = OmegaConf.create({"learning_reward": dict(
+        zip(("move_scale", "step_cost", "goal", "hazard"), map(float, spec), strict=True))})
+    solution = value_iteration(build_model(terrain, learning_rewards(rewards, agent), off_map), gamma)
+    if solution.path is None:
+        return None
+    gaps = []
+    for cell in solution.path[:-1]:
+        q = solution.q[terrain.index(cell)]
+        best = q >= q.max() - 1e-9
+        gaps.append(float(q.max() - q[~best].max()) if not best.all() else float("inf"))
+    return min(gaps), gaps[0]
+
+
+def gap_table(tasks: list[tuple], names: list[str]) -> list[str]:
+    lines = ["", "## Decision gaps along each objective's optimal route", "",
+             "The other side of the choice: per map, the smallest decision gap along the objective's own optimal "
+             "route / the gap at the start (`route_gaps`; learning-reward units: moves ×10, goal 10 in all of "
+             "these, so the columns compare). A larger γ is exact on more maps (table above) and leaves smaller "
+             "gaps for a learner to resolve on long routes.", "",
+             "| γ | learning reward | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    for gamma, spec in GAP_OBJECTIVES:
+        cells = [route_gaps(task, gamma, spec) for task in tasks]
+        row = " | ".join("—" if c is None else f"{c[0]:.3g} / {c[1]:.3g}" for c in cells)
+        lines.append(f"| {gamma:g} | {{{', '.join(f'{v:g}' for v in spec)}}} | {row} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--md", type=Path, default=Path(__file__).resolve().parent / "objectives.md")
     ap.add_argument("--generated", type=int, default=0, metavar="N", help="also count generated maps 0..N-1")
+    ap.add_argument("--gap-maps", type=int, nargs="*", default=[], metavar="I",
+                    help="generated maps to add to the decision-gap table beside the seven experiments")
     args = ap.parse_args(argv)
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         tasks = [scored(compose(config_name="config", overrides=[f"+exp={e}"])) for e in EXPS]
@@ -91,6 +134,10 @@ def main(argv: list[str] | None = None) -> None:
                 f" (not: {', '.join(map(str, missed[:8]))}{' ...' if len(missed) > 8 else ''})" if missed else "")
         lines.append(f"| {gamma:g} | {label} | {row} |")
         print(lines[-1], flush=True)
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        gap_maps = [generated[i] if i < len(generated) else scored(compose(
+            config_name="config", overrides=["+exp=generated", f"terrain.index={i}"])) for i in args.gap_maps]
+    lines += gap_table(tasks + gap_maps, [*EXPS, *(f"generated{i}" for i in args.gap_maps)])
     args.md.write_text("\n".join(lines) + "\n")
 
 

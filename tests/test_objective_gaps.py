@@ -1,0 +1,29 @@
+"""experiments/repaired/objectives.py's decision gaps, against a corridor worked by hand."""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+
+import pytest
+from helpers import TINY, compose_cfg
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "experiments" / "repaired"))
+
+from objectives import route_gaps, scored  # noqa: E402
+
+X10 = (10, 0, 10, -5)
+
+
+def test_the_gap_is_staying_put_against_the_next_step_of_the_route():
+    # detour6: start (0, 5), goal (0, 0), a wall between them: the route is 13 free walks round it.
+    # V*(d) = 10 γ^(d-1) at d walks from the goal; at the start, on the map's edge, the best wrong move
+    # is the blocked one (it stays: Q = γ V*), so the gap is 10 γ^12 (1 - γ), the route's smallest
+    task = scored(compose_cfg(*TINY))
+    for gamma in (0.98, 0.995):
+        smallest, at_start = route_gaps(task, gamma, X10)
+        assert smallest == pytest.approx(10 * gamma**12 * (1 - gamma), abs=1e-9)
+        assert at_start == pytest.approx(smallest, abs=1e-12)
+    # γ = 1 with a step cost: staying costs one step more, wherever it is
+    assert route_gaps(task, 1.0, (10, 0.01, 10, -5)) == pytest.approx((0.01, 0.01), abs=1e-9)
