@@ -22,8 +22,11 @@ def test_the_gap_is_staying_put_against_the_next_step_of_the_route():
     # is the blocked one (it stays: Q = γ V*), so the gap is 10 γ^12 (1 - γ), the route's smallest
     task = scored(compose_cfg(*TINY))
     for gamma in (0.98, 0.995):
-        smallest, at_start = route_gaps(task, gamma, X10)
-        assert smallest == pytest.approx(10 * gamma**12 * (1 - gamma), abs=1e-9)
-        assert at_start == pytest.approx(smallest, abs=1e-12)
+        g = route_gaps(task, gamma, X10)
+        expected = 10 * gamma**12 * (1 - gamma)
+        # every walk is free, so both readings meet the blocked move there
+        assert g == pytest.approx({"any_min": expected, "any_start": expected, "energy_min": expected,
+                                   "energy_start": expected}, abs=1e-9)
     # γ = 1 with a step cost: staying costs one step more, wherever it is
-    assert route_gaps(task, 1.0, (10, 0.01, 10, -5)) == pytest.approx((0.01, 0.01), abs=1e-9)
+    g = route_gaps(task, 1.0, (10, 0.01, 10, -5))
+    assert (g["any_min"], g["any_start"]) == pytest.approx((0.01, 0.01), abs=1e-9)

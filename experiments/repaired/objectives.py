@@ -67,37 +67,56 @@ GAP_OBJECTIVES = [(0.98, (10, 0, 10, -5)), (0.99, (10, 0, 10, -5)), (0.995, (10,
                   (0.999, (10, 0, 10, -5)), (1.0, (10, 0.01, 10, -5))]
 
 
-def route_gaps(task: tuple, gamma: float, spec) -> tuple[float, float] | None:
-    """The smallest decision gap along the objective's own optimal route on ``task``, and the gap
-    at its start: V*(s) minus the best non-optimal action's Q*(s, ·) (actions within 1e-9 of the
-    best tie). What a learner's errors must stay under for its greedy path to follow the route
-    (experiments/mechanism/README.md); None if the route does not reach the goal."""
-    terrain, rewards, off_map, _, _ = task
+def route_gaps(task: tuple, gamma: float, spec) -> dict[str, float] | None:
+    """The decision gaps along the objective's own optimal route on ``task``: V*(s) minus the best
+    Q*(s, ·) of a wrong action, what a learner's errors must stay under for its greedy path to follow
+    the route (experiments/mechanism/README.md). Two readings of "wrong", each as the route's
+    smallest gap and the gap at its start:
+
+    - ``any``: every action the objective does not rank best (ties within 1e-9 count as best). On a
+      free-walking plateau it is the pull towards the goal, (1 - γ) V*(s) for staying put; it also
+      counts choices between equal-energy routes (a roll before a hop or after it), harmless to the bar.
+    - ``energy``: only actions that leave every min-energy route (more energy to the goal, in
+      env.reward's exact energies) or stay put (a blocked move: a greedy path that takes it loops).
+
+    None if the route does not reach the goal."""
+    terrain, rewards, off_map, env_model, _ = task
     agent = OmegaConf.create({"learning_reward": dict(
         zip(("move_scale", "step_cost", "goal", "hazard"), map(float, spec), strict=True))})
     solution = value_iteration(build_model(terrain, learning_rewards(rewards, agent), off_map), gamma)
     if solution.path is None:
         return None
-    gaps = []
+    # γ = 1 on the environment's reward: Q(s, a) = goal - the energy to the goal after a, so the actions
+    # on a min-energy route from s are those that keep the best value
+    energy = value_iteration(env_model, 1.0).q
+    gaps: dict[str, list[float]] = {"any": [], "energy": []}
     for cell in solution.path[:-1]:
-        q = solution.q[terrain.index(cell)]
-        best = q >= q.max() - 1e-9
-        gaps.append(float(q.max() - q[~best].max()) if not best.all() else float("inf"))
-    return min(gaps), gaps[0]
+        s = terrain.index(cell)
+        q = solution.q[s]
+        for kind, wrong in (("any", q < q.max() - 1e-9),
+                            ("energy", (energy[s] < energy[s].max() - 1e-9) | (env_model.next_state[s] == s))):
+            gaps[kind].append(float(q.max() - q[wrong].max()) if wrong.any() else float("inf"))
+    return {**{f"{k}_min": min(v) for k, v in gaps.items()}, **{f"{k}_start": v[0] for k, v in gaps.items()}}
 
 
 def gap_table(tasks: list[tuple], names: list[str]) -> list[str]:
     lines = ["", "## Decision gaps along each objective's optimal route", "",
-             "The other side of the choice: per map, the smallest decision gap along the objective's own optimal "
-             "route / the gap at the start (`route_gaps`; learning-reward units: moves ×10, goal 10 in all of "
-             "these, so the columns compare). A larger γ is exact on more maps (table above) and leaves smaller "
-             "gaps for a learner to resolve on long routes.", "",
-             "| γ | learning reward | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
-    for gamma, spec in GAP_OBJECTIVES:
-        cells = [route_gaps(task, gamma, spec) for task in tasks]
-        row = " | ".join("—" if c is None else f"{c[0]:.3g} / {c[1]:.3g}" for c in cells)
-        lines.append(f"| {gamma:g} | {{{', '.join(f'{v:g}' for v in spec)}}} | {row} |")
-        print(lines[-1], flush=True)
+             "The other side of the choice (`route_gaps`; learning-reward units, moves ×10 and goal 10 in all of "
+             "these, so the rows compare). Per map: the smallest gap along the objective's own optimal route / "
+             "the gap at its start, V*(s) minus the best Q* of a wrong action, with two readings of wrong: "
+             "**any** action not ranked best (on a free-walking plateau this is the pull towards the goal, "
+             "(1 − γ) V*(s) for staying put, and it also counts choices between equal-energy routes), and "
+             "**energy**: only a move that leaves every min-energy route or stays put. `inf`: no such action "
+             "there; 0: the objective prefers a dearer route (it is not exact on that map).", ""]
+    cells = [[route_gaps(task, gamma, spec) for task in tasks] for gamma, spec in GAP_OBJECTIVES]
+    for kind in ("any", "energy"):
+        lines += [f"**{kind}**:", "", "| γ | learning reward | " + " | ".join(names) + " |",
+                  "|---|---|" + "---|" * len(names)]
+        for (gamma, spec), row in zip(GAP_OBJECTIVES, cells, strict=True):
+            text = " | ".join("—" if c is None else f"{c[kind + '_min']:.3g} / {c[kind + '_start']:.3g}" for c in row)
+            lines.append(f"| {gamma:g} | {{{', '.join(f'{v:g}' for v in spec)}}} | {text} |")
+            print(lines[-1], flush=True)
+        lines.append("")
     return lines
 
 
