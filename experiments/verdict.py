@@ -665,6 +665,10 @@ def replace_block(text: str, name: str, new: str, where: str) -> str:
 def json_ready(v: Any) -> Any:
     if isinstance(v, float) and not math.isfinite(v):
         return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(v, float):
+        # 12 significant digits: the file is compared byte for byte (--check), and the last bits of a
+        # p-value differ between machines' numerical kernels (a log-rank p in its 16th digit did)
+        return float(f"{v:.12g}")
     if isinstance(v, dict):
         return {str(k): json_ready(x) for k, x in v.items()}
     if isinstance(v, list | tuple):

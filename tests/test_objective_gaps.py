@@ -25,8 +25,17 @@ def test_the_gap_is_staying_put_against_the_next_step_of_the_route():
         g = route_gaps(task, gamma, X10)
         expected = 10 * gamma**12 * (1 - gamma)
         # every walk is free, so both readings meet the blocked move there
-        assert g == pytest.approx({"any_min": expected, "any_start": expected, "energy_min": expected,
-                                   "energy_start": expected}, abs=1e-9)
+        assert g == pytest.approx({"any_min": expected, "any_start": expected, "bar_min": expected,
+                                   "bar_start": expected}, abs=1e-9)
     # γ = 1 with a step cost: staying costs one step more, wherever it is
     g = route_gaps(task, 1.0, (10, 0.01, 10, -5))
     assert (g["any_min"], g["any_start"]) == pytest.approx((0.01, 0.01), abs=1e-9)
+
+
+def test_an_equal_energy_choice_is_not_a_decision_the_bar_needs():
+    # terrainB's start under γ 0.98, moves x10: walking to (4, 28) and rolling from there is best; rolling
+    # first costs the same energy, the roll's 0.5 discounted once less: any-gap 0.5 (1 - γ). Stepping
+    # back up the map (the policy then returns: a loop) is the nearest choice that fails the bar.
+    g = route_gaps(scored(compose_cfg("+exp=terrainB")), 0.98, X10)
+    assert g["any_start"] == pytest.approx(0.5 * (1 - 0.98), abs=1e-9)
+    assert g["bar_start"] > 3 * g["any_start"]

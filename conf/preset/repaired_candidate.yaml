@@ -5,7 +5,8 @@
 # on 2-4 seeds per experiment x 200 000 frames (p14-p18): final greedy path min-energy optimal in
 # 15 of 16 jobs (perturb1pct 1 of 2), and on the 4 generated maps tried; not yet the full protocol. Its objective (γ 0.98) is the min-energy route's on the
 # seven experiments but not on every map: on 91 of the first 100 generated maps
-# (experiments/repaired/objectives.md).
+# (experiments/repaired/objectives.md). γ 0.995 is exact on all 100 but learns too late with this
+# setting (p21b-p23: 4 of the 7 experiments at 200 000 frames), so γ stays 0.98 here.
 # `+preset=repaired` is kept for a configuration that passes it (>= 9 of 10 seeds min-energy
 # optimal on each of the seven experiments). The paper's family is kept: Double DQN +
 # dueling head + PER as Table 2 (+exp=...), an MLP on the paper's `vertices` observation, one

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -73,11 +74,12 @@ def route_gaps(task: tuple, gamma: float, spec) -> dict[str, float] | None:
     the route (experiments/mechanism/README.md). Two readings of "wrong", each as the route's
     smallest gap and the gap at its start:
 
-    - ``any``: every action the objective does not rank best (ties within 1e-9 count as best). On a
-      free-walking plateau it is the pull towards the goal, (1 - γ) V*(s) for staying put; it also
-      counts choices between equal-energy routes (a roll before a hop or after it), harmless to the bar.
-    - ``energy``: only actions that leave every min-energy route (more energy to the goal, in
-      env.reward's exact energies) or stay put (a blocked move: a greedy path that takes it loops).
+    - ``any``: every action the objective does not rank best (ties within 1e-9 count as best). It
+      also counts choices the bar does not care about (a roll before a walk or after it: the same
+      energy, the roll's cost discounted once more, a gap of (1 - γ) x the roll's cost).
+    - ``bar``: an action after which the objective's own optimal policy does not take the rover to
+      the goal at the minimum energy without passing s again (a greedy path that took it would loop
+      or pay more): the decisions the bar needs.
 
     None if the route does not reach the goal."""
     terrain, rewards, off_map, env_model, _ = task
@@ -86,15 +88,28 @@ def route_gaps(task: tuple, gamma: float, spec) -> dict[str, float] | None:
     solution = value_iteration(build_model(terrain, learning_rewards(rewards, agent), off_map), gamma)
     if solution.path is None:
         return None
-    # γ = 1 on the environment's reward: Q(s, a) = goal - the energy to the goal after a, so the actions
-    # on a min-energy route from s are those that keep the best value
-    energy = value_iteration(env_model, 1.0).q
-    gaps: dict[str, list[float]] = {"any": [], "energy": []}
+    # γ = 1 on the environment's reward: V(s) = goal - the minimum energy from s to the goal
+    best_env = value_iteration(env_model, 1.0).v
+    goal, policy = terrain.index(terrain.goal), solution.q.argmax(axis=1)
+
+    def fails(origin: int, a: int) -> bool:
+        """Whether action a at origin, then the objective's policy, loops or misses the minimum energy."""
+        s, total, seen = origin, env_model.reward[origin, a], {origin}
+        while not env_model.terminal[s, a]:
+            s = int(env_model.next_state[s, a])
+            if s in seen:
+                return True
+            seen.add(s)
+            a = int(policy[s])
+            total += env_model.reward[s, a]
+        return int(env_model.next_state[s, a]) != goal or total < best_env[origin] - 1e-9
+
+    gaps: dict[str, list[float]] = {"any": [], "bar": []}
     for cell in solution.path[:-1]:
         s = terrain.index(cell)
         q = solution.q[s]
         for kind, wrong in (("any", q < q.max() - 1e-9),
-                            ("energy", (energy[s] < energy[s].max() - 1e-9) | (env_model.next_state[s] == s))):
+                            ("bar", np.array([fails(s, a) for a in range(len(q))]))):
             gaps[kind].append(float(q.max() - q[wrong].max()) if wrong.any() else float("inf"))
     return {**{f"{k}_min": min(v) for k, v in gaps.items()}, **{f"{k}_start": v[0] for k, v in gaps.items()}}
 
@@ -104,12 +119,12 @@ def gap_table(tasks: list[tuple], names: list[str]) -> list[str]:
              "The other side of the choice (`route_gaps`; learning-reward units, moves ×10 and goal 10 in all of "
              "these, so the rows compare). Per map: the smallest gap along the objective's own optimal route / "
              "the gap at its start, V*(s) minus the best Q* of a wrong action, with two readings of wrong: "
-             "**any** action not ranked best (on a free-walking plateau this is the pull towards the goal, "
-             "(1 − γ) V*(s) for staying put, and it also counts choices between equal-energy routes), and "
-             "**energy**: only a move that leaves every min-energy route or stays put. `inf`: no such action "
-             "there; 0: the objective prefers a dearer route (it is not exact on that map).", ""]
+             "**any** action not ranked best (it also counts choices the bar does not care about, such as a "
+             "roll before a walk or after it), and **bar**: an action after which the objective's own optimal "
+             "policy loops or reaches the goal at more than the minimum energy. `inf`: no such action there; "
+             "0: the objective prefers a dearer route (it is not exact on that map).", ""]
     cells = [[route_gaps(task, gamma, spec) for task in tasks] for gamma, spec in GAP_OBJECTIVES]
-    for kind in ("any", "energy"):
+    for kind in ("any", "bar"):
         lines += [f"**{kind}**:", "", "| γ | learning reward | " + " | ".join(names) + " |",
                   "|---|---|" + "---|" * len(names)]
         for (gamma, spec), row in zip(GAP_OBJECTIVES, cells, strict=True):
