@@ -50,14 +50,20 @@ def scored(cfg) -> tuple:
     return terrain, rewards, off_map, env_model, min_energy_path(env_model).energy
 
 
+def learned_model(task: tuple, spec):
+    """The model of what the agent learns from on ``task`` (:func:`scored`): ``spec`` = (move_scale,
+    step_cost, goal, hazard) of ``agent.learning_reward``, or None for the environment's reward."""
+    terrain, rewards, off_map, _, _ = task
+    agent = OmegaConf.create({"learning_reward": None if spec is None else dict(
+        zip(("move_scale", "step_cost", "goal", "hazard"), map(float, spec), strict=True))})
+    return build_model(terrain, learning_rewards(rewards, agent) or rewards, off_map)
+
+
 def excess_energy(task: tuple, gamma: float, spec) -> float | None:
     """Energy of the exact optimum's greedy path above the minimum on ``task`` (:func:`scored`);
     None if it does not reach the goal."""
-    terrain, rewards, off_map, env_model, minimum = task
-    agent = OmegaConf.create({"learning_reward": None if spec is None else dict(
-        zip(("move_scale", "step_cost", "goal", "hazard"), map(float, spec), strict=True))})
-    learned = build_model(terrain, learning_rewards(rewards, agent) or rewards, off_map)
-    path = value_iteration(learned, gamma).path
+    _, _, _, env_model, minimum = task
+    path = value_iteration(learned_model(task, spec), gamma).path
     energy = None if path is None else path_energy(env_model, path)
     return None if energy is None else round(energy - minimum, 9)
 
@@ -82,10 +88,8 @@ def route_gaps(task: tuple, gamma: float, spec) -> dict[str, float] | None:
       or pay more): the decisions the bar needs.
 
     None if the route does not reach the goal."""
-    terrain, rewards, off_map, env_model, _ = task
-    agent = OmegaConf.create({"learning_reward": dict(
-        zip(("move_scale", "step_cost", "goal", "hazard"), map(float, spec), strict=True))})
-    solution = value_iteration(build_model(terrain, learning_rewards(rewards, agent), off_map), gamma)
+    terrain, _, _, env_model, _ = task
+    solution = value_iteration(learned_model(task, spec), gamma)
     if solution.path is None:
         return None
     # γ = 1 on the environment's reward: V(s) = goal - the minimum energy from s to the goal
