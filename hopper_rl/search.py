@@ -56,6 +56,9 @@ OBJECTIVES: dict[str, list[str]] = {
     # experiments and on all of the first 100 generated maps, where g098x10's is on 91
     # (objectives.md: the discount's pull towards fewer steps outweighs a detour's saving there)
     "g0995x10": ["agent.gamma=0.995", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
+    # between the two: exact on the seven experiments and on 98 of the first 100 generated maps
+    # (not 9, 68), with the largest of the three's gaps for the decisions the bar needs on the B family
+    "g099x10": ["agent.gamma=0.99", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
 }
 REACHED_WEIGHT = 0.01  # the tie-break's weight (module docstring)
 TRIAL = "trial.json"
