@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from hydra import compose, initialize_config_dir
@@ -41,31 +42,40 @@ OBJECTIVES: list[tuple[float, tuple[float, float, float, float] | None]] = [
 ]
 
 
-def scored(cfg) -> tuple:
+class Task(NamedTuple):
+    """A map as the objectives are scored on it (:func:`scored`)."""
+
+    terrain: object
+    rewards: object
+    off_map: str
+    env_model: object
+    minimum: float  # the min-energy path's energy
+    env_values: np.ndarray  # γ = 1 on the environment's reward: goal minus the minimum energy from each state
+
+
+def scored(cfg) -> Task:
     """A map as the objectives are scored on it, built once per map (a generated map's draw asks the
-    oracle about each start/goal pair): terrain, rewards, off-map rule, the environment's model and
-    its minimum energy."""
+    oracle about each start/goal pair, and every objective's gaps need the environment's values)."""
     terrain, rewards, off_map = make_terrain(cfg.terrain), make_rewards(cfg.env.reward), str(cfg.env.off_map)
     env_model = build_model(terrain, rewards, off_map)
-    return terrain, rewards, off_map, env_model, min_energy_path(env_model).energy
+    return Task(terrain, rewards, off_map, env_model, min_energy_path(env_model).energy,
+                value_iteration(env_model, 1.0).v)
 
 
-def learned_model(task: tuple, spec):
-    """The model of what the agent learns from on ``task`` (:func:`scored`): ``spec`` = (move_scale,
-    step_cost, goal, hazard) of ``agent.learning_reward``, or None for the environment's reward."""
-    terrain, rewards, off_map, _, _ = task
+def learned_model(task: Task, spec):
+    """The model of what the agent learns from on ``task``: ``spec`` = (move_scale, step_cost, goal,
+    hazard) of ``agent.learning_reward``, or None for the environment's reward."""
     agent = OmegaConf.create({"learning_reward": None if spec is None else dict(
         zip(("move_scale", "step_cost", "goal", "hazard"), map(float, spec), strict=True))})
-    return build_model(terrain, learning_rewards(rewards, agent) or rewards, off_map)
+    return build_model(task.terrain, learning_rewards(task.rewards, agent) or task.rewards, task.off_map)
 
 
-def excess_energy(task: tuple, gamma: float, spec) -> float | None:
-    """Energy of the exact optimum's greedy path above the minimum on ``task`` (:func:`scored`);
-    None if it does not reach the goal."""
-    _, _, _, env_model, minimum = task
+def excess_energy(task: Task, gamma: float, spec) -> float | None:
+    """Energy of the exact optimum's greedy path above the minimum on ``task``; None if it does not
+    reach the goal."""
     path = value_iteration(learned_model(task, spec), gamma).path
-    energy = None if path is None else path_energy(env_model, path)
-    return None if energy is None else round(energy - minimum, 9)
+    energy = None if path is None else path_energy(task.env_model, path)
+    return None if energy is None else round(energy - task.minimum, 9)
 
 
 # the learnable side of the choice: the x10 objectives that are exact on the seven experiments, all
@@ -74,7 +84,7 @@ GAP_OBJECTIVES = [(0.98, (10, 0, 10, -5)), (0.99, (10, 0, 10, -5)), (0.995, (10,
                   (0.999, (10, 0, 10, -5)), (1.0, (10, 0.01, 10, -5))]
 
 
-def route_gaps(task: tuple, gamma: float, spec) -> dict[str, float] | None:
+def route_gaps(task: Task, gamma: float, spec) -> dict[str, float] | None:
     """The decision gaps along the objective's own optimal route on ``task``: V*(s) minus the best
     Q*(s, ·) of a wrong action, what a learner's errors must stay under for its greedy path to follow
     the route (experiments/mechanism/README.md). Two readings of "wrong", each as the route's
@@ -88,12 +98,10 @@ def route_gaps(task: tuple, gamma: float, spec) -> dict[str, float] | None:
       or pay more): the decisions the bar needs.
 
     None if the route does not reach the goal."""
-    terrain, _, _, env_model, _ = task
+    terrain, env_model, best_env = task.terrain, task.env_model, task.env_values
     solution = value_iteration(learned_model(task, spec), gamma)
     if solution.path is None:
         return None
-    # γ = 1 on the environment's reward: V(s) = goal - the minimum energy from s to the goal
-    best_env = value_iteration(env_model, 1.0).v
     goal, policy = terrain.index(terrain.goal), solution.q.argmax(axis=1)
 
     def fails(origin: int, a: int) -> bool:
@@ -118,7 +126,7 @@ def route_gaps(task: tuple, gamma: float, spec) -> dict[str, float] | None:
     return {**{f"{k}_min": min(v) for k, v in gaps.items()}, **{f"{k}_start": v[0] for k, v in gaps.items()}}
 
 
-def gap_table(tasks: list[tuple], names: list[str]) -> list[str]:
+def gap_table(tasks: list[Task], names: list[str]) -> list[str]:
     lines = ["", "## Decision gaps along each objective's optimal route", "",
              "The other side of the choice (`route_gaps`; learning-reward units, moves ×10 and goal 10 in all of "
              "these, so the rows compare). Per map: the smallest gap along the objective's own optimal route / "
