@@ -39,6 +39,9 @@ OBJECTIVES: list[tuple[float, tuple[float, float, float, float] | None]] = [
     (1.0, (1, 0.001, 10, -5)), (1.0, (20, 0.02, 0, -50)), (1.0, (20, 0.02, 10, -40)),
     (1.0, (10, 0.01, 10, -5)), (0.98, (10, 0, 10, -5)), (0.99, (10, 0, 10, -5)), (0.99, (20, 0, 10, -5)),
     (0.995, (10, 0, 10, -5)), (0.999, (10, 0, 10, -5)), (1.0, (10, 0.001, 10, -5)),
+    # a larger goal: worth the route on maps whose min energy x 10 approaches the goal of 10
+    # (generated 100: 1.6), against a stronger pull towards fewer steps, γ^k x goal
+    (0.99, (10, 0, 20, -5)), (0.995, (10, 0, 20, -5)), (0.999, (10, 0, 20, -5)), (0.999, (10, 0, 50, -5)),
 ]
 
 
@@ -79,9 +82,11 @@ def excess_energy(task: Task, gamma: float, spec) -> float | None:
 
 
 # the learnable side of the choice: the x10 objectives that are exact on the seven experiments, all
-# with goal 10, so their gaps are in the same units (γ, learning reward)
+# with the moves x10, so their gaps are in the same units (γ, learning reward); the goal of 20 rows
+# show what a larger goal does to them
 GAP_OBJECTIVES = [(0.98, (10, 0, 10, -5)), (0.99, (10, 0, 10, -5)), (0.995, (10, 0, 10, -5)),
-                  (0.999, (10, 0, 10, -5)), (1.0, (10, 0.01, 10, -5))]
+                  (0.999, (10, 0, 10, -5)), (1.0, (10, 0.01, 10, -5)),
+                  (0.995, (10, 0, 20, -5)), (0.999, (10, 0, 20, -5))]
 
 
 def route_gaps(task: Task, gamma: float, spec) -> dict[str, float] | None:
@@ -128,7 +133,7 @@ def route_gaps(task: Task, gamma: float, spec) -> dict[str, float] | None:
 
 def gap_table(tasks: list[Task], names: list[str]) -> list[str]:
     lines = ["", "## Decision gaps along each objective's optimal route", "",
-             "The other side of the choice (`route_gaps`; learning-reward units, moves ×10 and goal 10 in all of "
+             "The other side of the choice (`route_gaps`; learning-reward units, moves ×10 in all of "
              "these, so the rows compare). Per map: the smallest gap along the objective's own optimal route / "
              "the gap at its start, V*(s) minus the best Q* of a wrong action, with two readings of wrong: "
              "**any** action not ranked best (it also counts choices the bar does not care about, such as a "
@@ -167,7 +172,8 @@ def main(argv: list[str] | None = None) -> None:
              + (" Last column: on how many of the generated maps `+exp=generated terrain.index=0.."
                 f"{args.generated - 1}` (30 x 30, the terrain distribution's test split, never tuned on) "
                 "it is (the first that are not, "
-                "in brackets)." if generated else ""), "",
+                "in brackets; `*`: its optimum does not go to the goal at all, the discounted goal being worth "
+                "less than the route's learning-reward cost)." if generated else ""), "",
              "| γ | learning reward | " + " | ".join(EXPS) + extra + " |",
              "|---|---|" + "---|" * (len(EXPS) + bool(generated))]
     for gamma, spec in OBJECTIVES:
@@ -175,9 +181,11 @@ def main(argv: list[str] | None = None) -> None:
         label = "env" if spec is None else "{" + ", ".join(f"{v:g}" for v in spec) + "}"
         row = " | ".join("—" if c is None else f"{c:g}" for c in cells)
         if generated:
-            missed = [i for i, task in enumerate(generated) if excess_energy(task, gamma, spec) != 0]
+            excess = [excess_energy(task, gamma, spec) for task in generated]
+            # *: the optimum never sets out (the discounted goal is worth less than the route's cost)
+            missed = [f"{i}{'*' if x is None else ''}" for i, x in enumerate(excess) if x != 0]
             row += f" | {len(generated) - len(missed)}" + (
-                f" (not: {', '.join(map(str, missed[:8]))}{' ...' if len(missed) > 8 else ''})" if missed else "")
+                f" (not: {', '.join(missed[:8])}{' ...' if len(missed) > 8 else ''})" if missed else "")
         lines.append(f"| {gamma:g} | {label} | {row} |")
         print(lines[-1], flush=True)
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
