@@ -19,17 +19,17 @@ from hopper_rl.train.inputs import validate
 
 SEVEN = PAPER_EXPERIMENTS
 # the trial experiments/repaired/README.md reports ("The Fourier candidate"): hopper_rl.search with
-# search.objective=g098x10 search.width=256 and these overrides
+# search.objective=g099x10 search.width=256 and these overrides
 TRIAL = ["agent.fourier_octaves=6", "agent.optimizer=adam", "agent.lr=0.0005", "agent.target_update_interval=1000",
          "agent.batch_size=64", "env.start_mode=random", "env.max_steps=100", "eval.max_steps=1000",
          "agent.eps_anneal_steps=30000", "agent.lr_end=0.0", "agent.lr_anneal_steps=200000",
-         "replay.size=200000"]  # p14 .. p18 and p20 (p8 .. p13 without the last)
+         "replay.size=200000"]  # p25, p26 (p14 .. p18 and p20 with g098x10; p8 .. p13 without the last)
 
 
 @pytest.mark.parametrize("exp", ["discrete", "terrainB"])
 def test_the_preset_is_the_search_trial_that_was_run(exp):
     preset = compose_cfg(f"+exp={exp}", "+preset=repaired_candidate")
-    trial = compose_cfg(f"+exp={exp}", *TRIAL, *OBJECTIVES["g098x10"], "agent.hidden=[256,256]")
+    trial = compose_cfg(f"+exp={exp}", *TRIAL, *OBJECTIVES["g099x10"], "agent.hidden=[256,256]")
     assert OmegaConf.to_container(preset, resolve=True) == OmegaConf.to_container(trial, resolve=True)
 
 

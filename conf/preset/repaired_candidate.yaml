@@ -1,12 +1,15 @@
 # @package _global_
 # A candidate for the paper's agent, repaired (issue 22 §4), NOT the repaired agent: the Fourier
 # candidate with its step size annealed to zero and a replay memory of every frame
-# (experiments/repaired/README.md, "The Fourier candidate", trials p8-p20). Tried with this setting
-# on 2-4 seeds per experiment x 200 000 frames (p14-p18): final greedy path min-energy optimal in
-# 15 of 16 jobs (perturb1pct 1 of 2), and on the 4 generated maps tried; not yet the full protocol. Its objective (γ 0.98) is the min-energy route's on the
-# seven experiments but not on every map: on 91 of the first 100 generated maps
-# (experiments/repaired/objectives.md). γ 0.995 is exact on all 100 but learns too late with this
-# setting (p21b-p23: 4 of the 7 experiments at 200 000 frames), so γ stays 0.98 here.
+# (experiments/repaired/README.md, "The Fourier candidate", trials p8-p26). With γ 0.99 (since
+# session 16; p25, p26: 1 seed per experiment x 200 000 frames) its final greedy path was
+# min-energy optimal on all seven experiments and on generated 10; with γ 0.98 (p14-p18) in 15 of
+# 16 jobs. γ 0.99's optimum is the min-energy route on the seven experiments and on 197 of the
+# first 200 generated maps (not 9, 68, 100; γ 0.98's on 190; experiments/repaired/objectives.md);
+# γ 0.995 is exact on 199 but learned later (p21b-p23: 4 of the 7 experiments; p24, target period
+# 250: 4 of 4 on the B family, first optimal at 127 000-187 000 frames). Not on maps whose
+# min energy x 10 rivals the goal of 10 (generated 100, the real bodies: objectives.md), where its
+# optimum never sets out. Not yet the full protocol.
 # `+preset=repaired` is kept for a configuration that passes it (>= 9 of 10 seeds min-energy
 # optimal on each of the seven experiments). The paper's family is kept: Double DQN +
 # dueling head + PER as Table 2 (+exp=...), an MLP on the paper's `vertices` observation, one
@@ -21,9 +24,10 @@ agent:
   hidden: [256, 256]
   # 2. what it learns from has the min-energy route as its optimum (the oracle's check on all seven
   #    experiments) with action gaps it can resolve: move rewards x10 (a roll 0.5, a hop 1.0), goal
-  #    10, hazard -5, γ 0.98 (contracting: at γ = 1 TD errors held looping values up and no greedy
-  #    path reached the goal)
-  gamma: 0.98
+  #    10, hazard -5, γ 0.99 (contracting: at γ = 1 TD errors held looping values up and no greedy
+  #    path reached the goal; 0.99 is exact on more maps than 0.98 and, unlike 0.995, contracts
+  #    enough over the run's 200 target periods)
+  gamma: 0.99
   learning_reward: {move_scale: 10.0, step_cost: 0.0, goal: 10.0, hazard: -5.0}
   # 3. an optimiser that does not diverge at these values: Adam 5e-4, target copy every 1000
   #    updates, minibatch 64; ε 1 -> 0.1 over 30 000 updates (not 3 600)

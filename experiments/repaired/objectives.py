@@ -6,7 +6,7 @@ one) of its greedy path against the min-energy path. Only the oracle runs here, 
 repaired agent should learn; nothing of it enters training.
 
     python experiments/repaired/objectives.py [--md experiments/repaired/objectives.md] [--generated 100] \
-        [--gap-maps 9 10 22]
+        [--gap-maps 9 10 22] [--bodies]
 
 ``--generated N`` adds a column: on how many of the generated maps ``terrain=generated``
 ``terrain.index=0..N-1`` (the terrain distribution's held-out test split, 30 x 30: maps no search
@@ -42,6 +42,9 @@ OBJECTIVES: list[tuple[float, tuple[float, float, float, float] | None]] = [
     # a larger goal: worth the route on maps whose min energy x 10 approaches the goal of 10
     # (generated 100: 1.6), against a stronger pull towards fewer steps, γ^k x goal
     (0.99, (10, 0, 20, -5)), (0.995, (10, 0, 20, -5)), (0.999, (10, 0, 20, -5)), (0.999, (10, 0, 50, -5)),
+    # goal and hazard x10 again: worth more than the real bodies' routes (Ida's min energy 5.05 is 50.5
+    # x 10, beyond a hazard of -5 or -50)
+    (0.995, (10, 0, 100, -100)), (0.999, (10, 0, 100, -100)),
 ]
 
 
@@ -82,11 +85,12 @@ def excess_energy(task: Task, gamma: float, spec) -> float | None:
 
 
 # the learnable side of the choice: the x10 objectives that are exact on the seven experiments, all
-# with the moves x10, so their gaps are in the same units (γ, learning reward); the goal of 20 rows
-# show what a larger goal does to them
+# with the moves x10, so their gaps are in the same units (γ, learning reward); the rows with a goal
+# of 20 or 100 show what a larger goal does to them
 GAP_OBJECTIVES = [(0.98, (10, 0, 10, -5)), (0.99, (10, 0, 10, -5)), (0.995, (10, 0, 10, -5)),
                   (0.999, (10, 0, 10, -5)), (1.0, (10, 0.01, 10, -5)),
-                  (0.995, (10, 0, 20, -5)), (0.999, (10, 0, 20, -5))]
+                  (0.995, (10, 0, 20, -5)), (0.999, (10, 0, 20, -5)),
+                  (0.995, (10, 0, 100, -100)), (0.999, (10, 0, 100, -100))]
 
 
 def route_gaps(task: Task, gamma: float, spec) -> dict[str, float] | None:
@@ -158,6 +162,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--generated", type=int, default=0, metavar="N", help="also count generated maps 0..N-1")
     ap.add_argument("--gap-maps", type=int, nargs="*", default=[], metavar="I",
                     help="generated maps to add to the decision-gap table beside the seven experiments")
+    ap.add_argument("--bodies", action="store_true",
+                    help="also score the real small-body experiments (their shape models: make bodies)")
     args = ap.parse_args(argv)
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         tasks = [scored(compose(config_name="config", overrides=[f"+exp={e}"])) for e in EXPS]
@@ -192,7 +198,33 @@ def main(argv: list[str] | None = None) -> None:
         gap_maps = [generated[i] if i < len(generated) else scored(compose(
             config_name="config", overrides=["+exp=generated", f"terrain.index={i}"])) for i in args.gap_maps]
     lines += gap_table(tasks + gap_maps, [*EXPS, *(f"generated{i}" for i in args.gap_maps)])
+    if args.bodies:
+        lines += body_table()
     args.md.write_text("\n".join(lines) + "\n")
+
+
+BODIES = ("body_67P_neck", "body_phobos_stickney", "body_ida")
+
+
+def body_table() -> list[str]:
+    """The objectives on the real small-body windows (``+exp=body_*``; their shape models come from
+    ``make bodies``): routes whose energy x the move scale rivals the goal, where an objective whose
+    optimum never sets out (or prefers a hazard) fails however well it is learned."""
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        tasks = [scored(compose(config_name="config", overrides=[f"+exp={b}"])) for b in BODIES]
+    lines = ["", "## The real small bodies", "",
+             "The same check on the three windows of real shape models (`+exp=body_*`, `make bodies`); the header "
+             "gives each one's min energy. `—`: the objective's optimum does not go to the goal (staying put, or "
+             "ending in a hazard, is worth more to it than the route).", "",
+             "| γ | learning reward | " + " | ".join(f"{b.removeprefix('body_')} (E {t.minimum:g})"
+                                                   for b, t in zip(BODIES, tasks, strict=True)) + " |",
+             "|---|---|" + "---|" * len(BODIES)]
+    for gamma, spec in OBJECTIVES:
+        cells = [excess_energy(task, gamma, spec) for task in tasks]
+        label = "env" if spec is None else "{" + ", ".join(f"{v:g}" for v in spec) + "}"
+        lines.append(f"| {gamma:g} | {label} | " + " | ".join("—" if c is None else f"{c:g}" for c in cells) + " |")
+        print(lines[-1], flush=True)
+    return lines
 
 
 if __name__ == "__main__":
