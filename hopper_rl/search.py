@@ -56,8 +56,8 @@ OBJECTIVES: dict[str, list[str]] = {
     # experiments and on all of the first 100 generated maps, where g098x10's is on 91
     # (objectives.md: the discount's pull towards fewer steps outweighs a detour's saving there)
     "g0995x10": ["agent.gamma=0.995", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
-    # between the two: exact on the seven experiments and on 98 of the first 100 generated maps
-    # (not 9, 68), with the largest of the three's gaps for the decisions the bar needs on the B family
+    # between the two: exact on the seven experiments and on 197 of the first 200 generated maps
+    # (not 9, 68, 100), with the largest of the three's gaps for the decisions the bar needs on the B family
     "g099x10": ["agent.gamma=0.99", "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
     # goal and hazard x10 again, so that the goal is worth more than routes whose energy x 10 passes
     # 10 (the real bodies: 1.35-5.05), with γ 0.999 against the stronger pull towards fewer steps:

@@ -84,6 +84,16 @@ def excess_energy(task: Task, gamma: float, spec) -> float | None:
     return None if energy is None else round(energy - task.minimum, 9)
 
 
+def objective_row(gamma: float, spec, cells: list[str]) -> str:
+    """One table row: γ, the learning reward (`env`: the environment's) and the cells."""
+    label = "env" if spec is None else "{" + ", ".join(f"{v:g}" for v in spec) + "}"
+    return f"| {gamma:g} | {label} | " + " | ".join(cells) + " |"
+
+
+def excess_cell(excess: float | None) -> str:
+    return "—" if excess is None else f"{excess:g}"
+
+
 # the learnable side of the choice: the x10 objectives that are exact on the seven experiments, all
 # with the moves x10, so their gaps are in the same units (γ, learning reward); the rows with a goal
 # of 20 or 100 show what a larger goal does to them
@@ -149,8 +159,8 @@ def gap_table(tasks: list[Task], names: list[str]) -> list[str]:
         lines += [f"**{kind}**:", "", "| γ | learning reward | " + " | ".join(names) + " |",
                   "|---|---|" + "---|" * len(names)]
         for (gamma, spec), row in zip(GAP_OBJECTIVES, cells, strict=True):
-            text = " | ".join("—" if c is None else f"{c[kind + '_min']:.3g} / {c[kind + '_start']:.3g}" for c in row)
-            lines.append(f"| {gamma:g} | {{{', '.join(f'{v:g}' for v in spec)}}} | {text} |")
+            lines.append(objective_row(gamma, spec, [
+                "—" if c is None else f"{c[kind + '_min']:.3g} / {c[kind + '_start']:.3g}" for c in row]))
             print(lines[-1], flush=True)
         lines.append("")
     return lines
@@ -183,16 +193,14 @@ def main(argv: list[str] | None = None) -> None:
              "| γ | learning reward | " + " | ".join(EXPS) + extra + " |",
              "|---|---|" + "---|" * (len(EXPS) + bool(generated))]
     for gamma, spec in OBJECTIVES:
-        cells = [excess_energy(task, gamma, spec) for task in tasks]
-        label = "env" if spec is None else "{" + ", ".join(f"{v:g}" for v in spec) + "}"
-        row = " | ".join("—" if c is None else f"{c:g}" for c in cells)
+        row = [excess_cell(excess_energy(task, gamma, spec)) for task in tasks]
         if generated:
             excess = [excess_energy(task, gamma, spec) for task in generated]
             # *: the optimum never sets out (the discounted goal is worth less than the route's cost)
             missed = [f"{i}{'*' if x is None else ''}" for i, x in enumerate(excess) if x != 0]
-            row += f" | {len(generated) - len(missed)}" + (
-                f" (not: {', '.join(missed[:8])}{' ...' if len(missed) > 8 else ''})" if missed else "")
-        lines.append(f"| {gamma:g} | {label} | {row} |")
+            row.append(f"{len(generated) - len(missed)}" + (
+                f" (not: {', '.join(missed[:8])}{' ...' if len(missed) > 8 else ''})" if missed else ""))
+        lines.append(objective_row(gamma, spec, row))
         print(lines[-1], flush=True)
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         gap_maps = [generated[i] if i < len(generated) else scored(compose(
@@ -220,9 +228,7 @@ def body_table() -> list[str]:
                                                    for b, t in zip(BODIES, tasks, strict=True)) + " |",
              "|---|---|" + "---|" * len(BODIES)]
     for gamma, spec in OBJECTIVES:
-        cells = [excess_energy(task, gamma, spec) for task in tasks]
-        label = "env" if spec is None else "{" + ", ".join(f"{v:g}" for v in spec) + "}"
-        lines.append(f"| {gamma:g} | {label} | " + " | ".join("—" if c is None else f"{c:g}" for c in cells) + " |")
+        lines.append(objective_row(gamma, spec, [excess_cell(excess_energy(task, gamma, spec)) for task in tasks]))
         print(lines[-1], flush=True)
     return lines
 
