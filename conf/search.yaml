@@ -13,7 +13,7 @@ search:
   seeds: 3                     # seeds first_seed .. first_seed + seeds - 1 on every map
   first_seed: 0
   frames: 200000               # collector.total_frames of every job (the paper's budget)
-  objective: paper             # what the agent learns from: paper | g1 | g099_goal1 | g1x10 | g098x10 | g0995x10 | g099x10 | g0999x10_goal100 (hopper_rl/search.py OBJECTIVES)
+  objective: paper             # what the agent learns from: paper | g1 | g099_goal1 | g1x10 | g098x10 | g0995x10 | g099x10 | g0999x10_goal100 | g0999_goal10 (hopper_rl/search.py OBJECTIVES)
   width: null                  # agent.hidden=[width, width]; null: the agent's own (Table 2: [15, 15])
 
 hydra:

@@ -64,6 +64,10 @@ OBJECTIVES: dict[str, list[str]] = {
     # exact on the seven, 192 of the first 200 generated maps and the three body windows
     "g0999x10_goal100": ["agent.gamma=0.999",
                          "agent.learning_reward={move_scale:10.0,step_cost:0.0,goal:100.0,hazard:-100.0}"],
+    # the same ratio of goal to moves without the x10 (values up to 10, as g099x10's, where
+    # g0999x10_goal100's reach 100 and diverged in trial p27): the moves as the environment's, goal 10,
+    # γ 0.999; exact on the seven, 192 of the first 200 generated maps and the three body windows
+    "g0999_goal10": ["agent.gamma=0.999", "agent.learning_reward={move_scale:1.0,step_cost:0.0,goal:10.0,hazard:-5.0}"],
 }
 REACHED_WEIGHT = 0.01  # the tie-break's weight (module docstring)
 TRIAL = "trial.json"

@@ -37,6 +37,7 @@ def test_a_trial_forwards_its_overrides_and_expands_the_objective_and_width():
 @pytest.mark.parametrize(("overrides", "task", "says"), [
     (("search.objective=g099goal1",), [],
      "search.objective must be one of paper, g1, g099_goal1, g1x10, g098x10, g0995x10, g099x10, g0999x10_goal100, "
+     "g0999_goal10, "
      "got 'g099goal1'; "
      "did you mean g099_goal1?"),
     (("search.seeds=0",), [], "a trial needs search.seeds >= 1"),
