@@ -320,6 +320,12 @@ class TargetNetUpdaterNode:
 
 
 @dataclass
+class SoftTargetNetUpdaterNode:  # target_net_updater/soft's fields, built when agent.target_tau is set
+    _target_: str = MISSING
+    tau: float | None = MISSING
+
+
+@dataclass
 class LossNode:
     _target_: str = MISSING
     loss_function: str = MISSING
@@ -333,6 +339,7 @@ class LossNode:
 class AgentTorchRL:
     optimizer: Optimizers = field(default_factory=Optimizers)
     target_net_updater: TargetNetUpdaterNode = field(default_factory=TargetNetUpdaterNode)
+    soft_target_net_updater: SoftTargetNetUpdaterNode = field(default_factory=SoftTargetNetUpdaterNode)
     loss: LossNode = field(default_factory=LossNode)
 
 
@@ -389,6 +396,7 @@ class DQNAgent(TabularAgent):  # agent=dqn | double | dueling | double_dueling
     fourier_octaves: int = MISSING  # 0: the observation as it is | L: a fixed Fourier-feature encoding of it, L octaves
     lr_end: float | None = MISSING  # null: agent.lr throughout | a step size reached linearly ...
     lr_anneal_steps: int = MISSING  # ... after this many learning steps
+    target_tau: float | None = MISSING  # null: the target copied (HardUpdate) | tau: moved tau of the way (SoftUpdate)
 
 
 def check_agent(cfg: DictConfig) -> None:
@@ -411,6 +419,9 @@ def check_agent(cfg: DictConfig) -> None:
     _one_of(cfg, "agent.explore", EXPLORE, optional=True)
     _one_of(cfg, "agent.eps_anneal_per", EPS_ANNEAL_PER, optional=True)
     _require(_integer(cfg, "agent.target_update_interval") >= 1, "agent.target_update_interval must be >= 1")
+    if _get(cfg, "agent.target_tau") is not None:
+        tau = _number(cfg, "agent.target_tau")
+        _require(0 < tau <= 1, f"agent.target_tau must be in (0, 1], got {tau}")
     _require(0 < gamma <= 1, f"agent.gamma must be in (0, 1], got {gamma}")
     _require(lr > 0, f"agent.lr must be positive, got {lr}")
     if _get(cfg, "agent.lr_end") is not None:

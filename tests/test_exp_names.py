@@ -28,7 +28,8 @@ ROOT = Path(__file__).resolve().parent.parent
 # every earlier config's behaviour: a name typed before composes to its old config plus these.
 ADDED_DQN = {"weight_init": "torch", "terminal_mask": True, "prefill_frames": 0, "value_sweeps": 0,
              "explore": "uniform", "fourier_octaves": 0,  # fourier_octaves: issue 22 §4's input encoding, off
-             "lr_end": None, "lr_anneal_steps": 0}  # issue 22 §4's step-size schedule, off (agent.lr throughout)
+             "lr_end": None, "lr_anneal_steps": 0,  # issue 22 §4's step-size schedule, off (agent.lr throughout)
+             "target_tau": None}  # issue 22 §4's Polyak-averaged target, off (the target copied)
 # the tabular agent's sound stop made fast (issue 21): value sweeps over its tried moves and
 # exploration aimed at untried ones, new defaults of agent=tabular (its runs change; nothing else's)
 ADDED_TABULAR = {"value_sweeps": 10000, "explore": "untried"}
@@ -45,6 +46,8 @@ def _expected(command: tuple[str, ...]) -> dict:
         agent.update(ADDED_TABULAR)
     if expected["replay"]["kind"] == "prioritized":
         expected["replay"].update(ADDED_PER)
+    agent["torchrl"]["soft_target_net_updater"] = {"_target_": "hopper_rl.agents.group.GroupSoftUpdate",
+                                                   "tau": agent.get("target_tau")}
     agent["torchrl"]["optimizer"]["rmsprop_tf1"] = {"_target_": "hopper_rl.agents.tf1_rmsprop.TF1RMSprop",
                                                     "lr": agent["lr"], "alpha": 0.9, "eps": 1e-10}
     return expected

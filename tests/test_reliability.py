@@ -138,6 +138,8 @@ SETTING_CASES = {  # override (on TINY) -> expected message
     "collector.total_frames=0": "collector.total_frames must be > 0",
     "collector.total_frames=-100": "collector.total_frames must be > 0",
     "agent.target_update_interval=0": "agent.target_update_interval must be >= 1",
+    "agent.target_tau=0": "agent.target_tau must be in (0, 1]",
+    "agent.target_tau=1.5": "agent.target_tau must be in (0, 1]",
     "agent.hidden=[15,0]": "agent.hidden must list positive layer sizes",
     "env.num_envs=0": "env.num_envs must be >= 1", "env.max_steps=0": "env.max_steps must be >= 1",
     "env.off_map=wrap": "env.off_map must be one of", "env.observation=pixels": "env.observation must be one of",

@@ -20,10 +20,10 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from torchrl.data import Categorical, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import PrioritizedSampler, RandomSampler
 from torchrl.data.replay_buffers.storages import LazyTensorStorage
-from torchrl.objectives import DQNLoss, HardUpdate
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet, make_replay
-from hopper_rl.agents.group import GroupDQNLoss, GroupHardUpdate, StackedQNet
+from hopper_rl.agents.group import GroupDQNLoss, GroupHardUpdate, GroupSoftUpdate, StackedQNet
 from hopper_rl.agents.nodes import option_for, registered, torchrl_nodes
 from hopper_rl.agents.segment_sampler import SegmentPrioritizedSampler
 from hopper_rl.errors import HopperError
@@ -139,6 +139,27 @@ def test_the_loss_and_target_updater_are_built_from_their_nodes():
     _, loss, updater, _ = _learner("agent=dqn", "agent.torchrl.target_net_updater.value_network_update_interval=11",
                                    "agent.torchrl.loss.double_dqn=true")
     assert updater.value_network_update_interval == 11 and loss.double_dqn is True  # from the nodes
+
+
+def test_target_tau_builds_torchrl_s_soft_update_that_moves_tau_of_the_way_every_interval():
+    _, loss, updater, _ = _learner("agent=double_dueling", "agent.target_tau=0.25", "agent.target_update_interval=3")
+    assert type(updater) is GroupSoftUpdate and isinstance(updater, SoftUpdate)
+    online, target = loss.online.flat, loss.target.flat
+    with torch.no_grad():
+        online.add_(torch.linspace(-1.0, 2.0, online.numel()).view_as(online))  # online and target now differ
+    before = target.detach().clone()
+    for _ in range(2):  # calls 1 and 2 of 3: no update
+        updater.step()
+        assert torch.equal(target, before)
+    updater.step()  # call 3: target <- target + tau (online - target)
+    torch.testing.assert_close(target, before + 0.25 * (online.detach() - before), rtol=0, atol=1e-6)
+    assert not torch.equal(target, online)
+    # the node is TorchRL's soft one; a node changed by hand changes the part
+    assert option_for("target_net_updater", "torchrl.objectives.utils.SoftUpdate") == "soft"
+    _, _, updater, _ = _learner("agent=dqn", "agent.target_tau=0.5", "agent.torchrl.soft_target_net_updater.tau=0.125")
+    assert updater.eps == 1 - 0.125
+    _, _, updater, _ = _learner("agent=dqn")  # target_tau null: the copy
+    assert type(updater) is GroupHardUpdate
 
 
 def test_inputs_refuse_a_config_without_its_torchrl_nodes():

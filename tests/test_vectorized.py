@@ -671,12 +671,14 @@ def test_an_interrupted_group_resumes_to_the_uninterrupted_groups_results(tmp_pa
         [r[0]["first_success"]["frames"] if r[0]["first_success"] else None for r in whole.values()]
 
 
-@pytest.mark.parametrize("schedule", [(), ("agent.lr_end=0.0001", "agent.lr_anneal_steps=800")],
-                         ids=["constant-lr", "lr-schedule"])
+@pytest.mark.parametrize("schedule", [(), ("agent.lr_end=0.0001", "agent.lr_anneal_steps=800"),
+                                      ("agent.target_tau=0.05", "agent.target_update_interval=3")],
+                         ids=["constant-lr", "lr-schedule", "soft-target"])
 def test_periodic_checkpoints_resume_like_an_interruption(tmp_path, schedule):
     # checkpoint.every_frames: a hard kill after a periodic checkpoint is simulated by resuming from
     # it (the rows logged after it are dropped first); the group ends as the uninterrupted one
-    # (agent.lr_end: the resumed group continues the step-size schedule where it stopped)
+    # (agent.lr_end: the resumed group continues the step-size schedule where it stopped;
+    # agent.target_tau: the soft updater's count between updates is restored too)
     frames = ("collector.total_frames=1500", "checkpoint.every_frames=700", *schedule)
     whole = _results(_jobs(tmp_path / "a", [0, 1], *frames))
     # train the group once more, keeping a copy of the periodic checkpoint of frame 700

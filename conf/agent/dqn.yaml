@@ -30,6 +30,7 @@ eps_init: 1.0             # exploration probability, annealed linearly ...
 eps_end: 0.1              # ... to this ...
 eps_anneal_steps: 3600    # ... over this many learning steps (0.9 / 0.00025, §4.2.1)
 target_update_interval: 300   # copy the evaluation net into the target net every N learning steps
+target_tau: null          # a float in (0, 1]: instead of copying, move the target tau of the way to the evaluation net every N learning steps (Polyak averaging, TorchRL's SoftUpdate; CleanRL's tau); null: copy (the paper)
 learning_starts: 200      # frames collected before the first learning step
 prefill_frames: 0         # before frame 0: this many uniform-random moves stored in the memory, not counted as frames (§4.1.2: "up to 200 000 states are explored initially during pre-training")
 learn_every: 1            # learning steps only on every n-th frame after learning_starts (the DQN tutorial: 5)

@@ -11,7 +11,8 @@ single run) with these parts, each a TorchRL class or a subclass of one:
   (importance-weighted) mean over its own minibatch, and the loss returned is their sum, so the
   gradient autograd computes for agent k is exactly its own loss's gradient.
 - ``HardUpdate`` (TorchRL's, through :class:`GroupHardUpdate`) copies the online weights into the
-  target weights; ``torch.optim`` (built from TorchRL's optimiser node) steps them. RMSProp,
+  target weights, or ``SoftUpdate`` (:class:`GroupSoftUpdate`, ``agent.target_tau``) moves them
+  part of the way; ``torch.optim`` (built from TorchRL's optimiser node) steps them. RMSProp,
   Adam and SGD are elementwise, so one optimiser over stacked weights is K optimisers.
 - :class:`GroupReplayBuffer` -- TorchRL's ``ReplayBuffer`` over :class:`StackedStorage` (one
   ``[K, capacity, width]`` tensor, written in lockstep) and a per-agent ``Sampler``
@@ -41,15 +42,15 @@ from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.data.replay_buffers.storages import Storage
 from torchrl.modules import MLP, QValueActor
 from torchrl.modules.models import DuelingMlpDQNet
-from torchrl.objectives import DQNLoss, HardUpdate
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from torchrl.objectives.utils import distance_loss
 
 from hopper_rl.agents.networks import ACTIVATIONS, EncodedQNet, FourierFeatures, PaperDuelingMlpDQNet, QTable
 from hopper_rl.env.rules import NUM_ACTIONS
 from hopper_rl.errors import HopperError
 
-__all__ = ["BatchedUniformSampler", "GroupDQNLoss", "GroupHardUpdate", "GroupReplayBuffer", "StackedQNet",
-           "StackedQTable", "StackedStorage", "TransitionFields", "stack_qnets"]
+__all__ = ["BatchedUniformSampler", "GroupDQNLoss", "GroupHardUpdate", "GroupReplayBuffer", "GroupSoftUpdate",
+           "StackedQNet", "StackedQTable", "StackedStorage", "TransitionFields", "stack_qnets"]
 
 
 def _linears(net: nn.Module) -> list[tuple[str, nn.Linear]]:
@@ -335,8 +336,29 @@ class GroupHardUpdate(HardUpdate):
     a copy is due) only on the calls that copy, and otherwise just counts."""
 
     def step(self) -> None:
-        if self._copy_due:
+        if self.counter + 1 >= self.value_network_update_interval:  # TorchRL's step copies on this call
             super().step()
+        else:
+            self.counter += 1
+
+
+class GroupSoftUpdate(SoftUpdate):
+    """TorchRL's ``SoftUpdate`` (Polyak averaging, ``target <- target + tau (online - target)``),
+    applied on every ``value_network_update_interval``-th learning step (CleanRL's ``tau`` with its
+    ``target_network_frequency``; an interval of 1 is TorchRL's every-step update, and ``tau = 1``
+    is :class:`GroupHardUpdate`'s copy). ``counter`` counts the calls since the last update, as
+    ``HardUpdate``'s does, so checkpoints hold either updater the same way."""
+
+    def __init__(self, loss_module: Any, *, tau: float | None = None, eps: float | None = None,
+                 value_network_update_interval: int = 1) -> None:
+        super().__init__(loss_module, tau=tau, eps=eps)  # TorchRL's node carries both; SoftUpdate takes one
+        self.value_network_update_interval = int(value_network_update_interval)
+        self.counter = 0
+
+    def step(self) -> None:
+        if self.counter + 1 >= self.value_network_update_interval:
+            super().step()
+            self.counter = 0
         else:
             self.counter += 1
 

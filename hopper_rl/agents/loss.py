@@ -2,7 +2,7 @@
 
 The engine's loss is :class:`~hopper_rl.agents.group.GroupDQNLoss` (TorchRL's ``DQNLoss`` for K
 agents, over a stacked network); built here from TorchRL's ``loss/dqn`` node, with TorchRL's
-``HardUpdate`` and a ``torch.optim`` optimiser from its ``optimizer/*`` nodes. Without a stacked
+``HardUpdate`` (or ``SoftUpdate``) and a ``torch.optim`` optimiser from its ``optimizer/*`` nodes. Without a stacked
 network the same factories build TorchRL's own ``DQNLoss``: the single-agent reference the
 tests hold the engine's loss to (``tests/test_vectorized.py``).
 """
@@ -14,7 +14,7 @@ from typing import Any
 import torch
 from torch import nn
 from torchrl.modules import QValueActor
-from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from hopper_rl.agents.group import GroupDQNLoss, StackedQNet, StackedQTable
 from hopper_rl.agents.nodes import build as build_node
@@ -64,11 +64,14 @@ def _nodes(agent: Any) -> Any:
     return agent.get("torchrl") or {}
 
 
-def make_loss(agent: Any, actor: QValueActor, qnet: nn.Module | None = None) -> tuple[DQNLoss, HardUpdate]:
+def make_loss(agent: Any, actor: QValueActor, qnet: nn.Module | None = None
+              ) -> tuple[DQNLoss, HardUpdate | SoftUpdate]:
     """``DQNLoss`` (Double DQN per ``agent.double``) and a ``HardUpdate`` that copies the
     evaluation net into the target net after every ``agent.target_update_interval`` learning
     steps (torchrl 0.15 copies on calls K, 2K, ...; ``tests/test_agents.py`` checks it), built from
-    TorchRL's ``loss/dqn`` and ``target_net_updater/hard`` nodes in ``agent.torchrl``.
+    TorchRL's ``loss/dqn`` and ``target_net_updater/hard`` nodes in ``agent.torchrl``; with
+    ``agent.target_tau`` set, a ``SoftUpdate`` (``target_net_updater/soft``) that moves the target
+    ``tau`` of the way to the evaluation net on those steps instead.
 
     With ``qnet`` (the stacked module inside ``actor``) the loss is a :class:`GroupDQNLoss` (the
     engine's); without it, TorchRL's ``DQNLoss`` itself. Settings are checked once,
@@ -76,8 +79,13 @@ def make_loss(agent: Any, actor: QValueActor, qnet: nn.Module | None = None) -> 
     nodes = _nodes(agent)
     loss = build_node("loss", nodes.get("loss"), "agent.torchrl.loss", schema="dqn", value_network=actor, qnet=qnet)
     # TorchRL's node is partial (its loss_module comes from the loss node): bound here, then built
-    updater = build_node("target_net_updater", nodes.get("target_net_updater"), "agent.torchrl.target_net_updater",
-                         schema="hard", loss_module=loss)()
+    if agent.get("target_tau") is None:
+        updater = build_node("target_net_updater", nodes.get("target_net_updater"),
+                             "agent.torchrl.target_net_updater", schema="hard", loss_module=loss)()
+    else:  # the interval rides as an argument: TorchRL's soft node has no field for it
+        updater = build_node("target_net_updater", nodes.get("soft_target_net_updater"),
+                             "agent.torchrl.soft_target_net_updater", schema="soft", loss_module=loss)(
+            value_network_update_interval=int(agent.target_update_interval))
     if qnet is not None:
         loss.bind_target()
     return loss, updater

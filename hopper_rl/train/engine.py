@@ -16,7 +16,8 @@ A step, once for all K agents and their N = ``env.num_envs`` rovers each (:meth:
     learn      every collector.steps_per_batch steps (a batch): agent.updates_per_batch times
                GroupReplayBuffer.sample_from -> (duplicate weights) -> GroupDQNLoss.terms (TorchRL
                DQNLoss, [K, B]) -> loss.backward() (autograd) -> torch.optim step -> new PER
-               priorities |td| -> HardUpdate.step (TorchRL's; copies every target_update_interval)
+               priorities |td| -> HardUpdate.step (TorchRL's; copies every target_update_interval;
+               agent.target_tau: SoftUpdate's Polyak step instead)
     track      returns, accumulated Qtarget, a CSV row per finished episode
     evaluate   every eval.every_frames: each agent's greedy path, scored against the oracle; then
                each agent's stopping rule (eval.stop_rule: stable, or fixed_point, stopping.py)
@@ -373,7 +374,7 @@ class Learners:
         k = len(jobs)
         self.net = stack_qnets(nets, str(a.activation))  # StackedQNet, or StackedQTable for agent.table
         actor = make_actor(self.net, rovers.envs[0].action_spec_unbatched)
-        self.loss, self.updater = make_loss(a, actor, self.net)  # GroupDQNLoss + HardUpdate (TorchRL's nodes)
+        self.loss, self.updater = make_loss(a, actor, self.net)  # GroupDQNLoss + Hard/SoftUpdate (TorchRL's nodes)
         with torch.no_grad():  # the target starts as the online net, or as the warm start's target
             self.loss.target.flat.copy_(self.net.flat_from([t.state_dict() for t in targets]))
         self.optim = make_optimizer(a, self.loss)
@@ -474,7 +475,7 @@ class Learners:
         self.optim.step()
         if self.replay.prioritized:
             self.replay.update_priority(index, td.abs())
-        self.updater.step()  # TorchRL's HardUpdate: copies on every target_update_interval-th call
+        self.updater.step()  # TorchRL's Hard/SoftUpdate: acts on every target_update_interval-th call
         self.updates += 1
         if not self.eps_per_frame:  # EGreedyModule.step per update; eps_anneal_per=frame: per frame (the loop)
             self.step_eps()

@@ -24,6 +24,9 @@ optimizer:                # group optimizer: agent.optimizer picks the option
 target_net_updater:       # target_net_updater/hard: the evaluation net copied into the target net every N learning steps
   _target_: hopper_rl.agents.group.GroupHardUpdate   # TorchRL's HardUpdate; its step skips the parameter walk when no copy is due
   value_network_update_interval: ${...target_update_interval}
+soft_target_net_updater:  # target_net_updater/soft, built instead when agent.target_tau is set: Polyak averaging
+  _target_: hopper_rl.agents.group.GroupSoftUpdate   # TorchRL's SoftUpdate, stepped every target_update_interval learning steps
+  tau: ${oc.select:...target_tau,null}
 loss:                     # loss/dqn's fields (DQNLossConfig), built by our factory: GroupDQNLoss over the stacked net (its fast forward)
   _target_: hopper_rl.agents.loss.dqn_loss
   loss_function: ${...loss}
