@@ -11,7 +11,7 @@ from helpers import TINY, compose_cfg
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "experiments" / "repaired"))
 
-from objectives import route_gaps, scored  # noqa: E402
+from objectives import excess_energy, generated_cell, route_gaps, scored  # noqa: E402
 
 X10 = (10, 0, 10, -5)
 
@@ -39,3 +39,18 @@ def test_an_equal_energy_choice_is_not_a_decision_the_bar_needs():
     g = route_gaps(scored(compose_cfg("+exp=terrainB")), 0.98, X10)
     assert g["any_start"] == pytest.approx(0.5 * (1 - 0.98), abs=1e-9)
     assert g["bar_start"] > 3 * g["any_start"]
+
+
+def test_an_objective_whose_goal_is_worth_less_than_the_route_never_sets_out():
+    # discrete: the min-energy route costs 0.25 (two rolls, a hop, ...); x10 that is 2.5, against a
+    # goal of 0.1 discounted: the optimum stays put (None, `—` / `*` in the tables); with a goal of
+    # 10 and γ 0.99 it is the min-energy route (objectives.md's row, 0 on discrete)
+    task = scored(compose_cfg("+exp=discrete"))
+    assert excess_energy(task, 0.9, (10, 0, 0.1, -5)) is None
+    assert excess_energy(task, 0.99, (10, 0, 10, -5)) == 0
+
+
+def test_the_generated_cell_counts_exact_maps_and_marks_the_ones_that_never_set_out():
+    assert generated_cell([0, 0, 0]) == "3"
+    assert generated_cell([0, None, 0.25, 0]) == "2 (not: 1*, 2)"
+    assert generated_cell([0.5] * 9 + [0]) == "1 (not: 0, 1, 2, 3, 4, 5, 6, 7 ...)"

@@ -96,6 +96,15 @@ def excess_cell(excess: float | None) -> str:
     return "—" if excess is None else f"{excess:g}"
 
 
+def generated_cell(excess: list[float | None]) -> str:
+    """The generated-maps cell: on how many maps the optimum is the min-energy route, then the first
+    eight that are not (``*``: its optimum never sets out, the discounted goal being worth less than
+    the route's cost; :func:`excess_energy`'s None)."""
+    missed = [f"{i}{'*' if x is None else ''}" for i, x in enumerate(excess) if x != 0]
+    listed = f" (not: {', '.join(missed[:8])}{' ...' if len(missed) > 8 else ''})" if missed else ""
+    return f"{len(excess) - len(missed)}{listed}"
+
+
 # the learnable side of the choice: the x10 objectives that are exact on the seven experiments, all
 # with the moves x10, so their gaps are in the same units (γ, learning reward); the rows with a goal
 # of 20 or 100 show what a larger goal does to them
@@ -200,11 +209,7 @@ def main(argv: list[str] | None = None) -> None:
     for gamma, spec in OBJECTIVES:
         row = [excess_cell(excess_energy(task, gamma, spec)) for task in tasks]
         if generated:
-            excess = [excess_energy(task, gamma, spec) for task in generated]
-            # *: the optimum never sets out (the discounted goal is worth less than the route's cost)
-            missed = [f"{i}{'*' if x is None else ''}" for i, x in enumerate(excess) if x != 0]
-            row.append(f"{len(generated) - len(missed)}" + (
-                f" (not: {', '.join(missed[:8])}{' ...' if len(missed) > 8 else ''})" if missed else ""))
+            row.append(generated_cell([excess_energy(task, gamma, spec) for task in generated]))
         lines.append(objective_row(gamma, spec, row))
         print(lines[-1], flush=True)
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
