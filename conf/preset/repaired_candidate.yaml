@@ -10,8 +10,8 @@
 # 250: 4 of 4 on the B family, first optimal at 127 000-187 000 frames). Not on maps whose
 # min energy x 10 rivals the goal of 10 (generated 100, the real bodies: objectives.md), where its
 # optimum never sets out. The bar, begun (session 17: 10 seeds x 200 000 frames): min-energy optimal
-# on terrainB in 10 of 10 seeds, on perturb4pct in 7 of 10 (misses the bar; experiments/repaired/
-# README.md, "The bar, begun").
+# on terrainB in 10 of 10 seeds, on discrete in 10 of 10, on perturb4pct in 7 of 10 (misses the bar;
+# experiments/repaired/README.md, "The bar, begun").
 # `+preset=repaired` is kept for a configuration that passes it (>= 9 of 10 seeds min-energy
 # optimal on each of the seven experiments). The paper's family is kept: Double DQN +
 # dueling head + PER as Table 2 (+exp=...), an MLP on the paper's `vertices` observation, one
