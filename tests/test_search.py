@@ -130,6 +130,29 @@ def test_trial_rows_reads_each_jobs_evaluations(tmp_path):
     assert f"{name} terrainB/1" in text and text.split(f"{name} terrainB/1")[1].split()[0] == "O."
 
 
+def test_trial_stability_counts_losses_and_how_paths_fail(tmp_path):
+    sys.path.insert(0, str(ROOT / "experiments" / "repaired"))
+    from trial_rows import loop_start, stability
+
+    assert loop_start([[0, 0], [0, 1], [0, 2], [0, 1]]) == 1 and loop_start([[0, 0], [0, 1]]) is None
+    head = "episode,frames,seconds,reached,energy,steps,discounted_return,energy_gap,value_change,path\n"
+    loop_far, loop_near = '"[[0, 0], [0, 1], [0, 2], [0, 3], [0, 2]]"', '"[[0, 0], [0, 1], [0, 0]]"'
+    evals = {  # (reached, gap, path) per evaluation
+        "terrainB/seed0": [(1, 0.0, '"[]"'), (0, None, loop_far), (1, 0.0, '"[]"'), (1, 0.2, '"[]"')],
+        "terrainB/seed1": [(1, 0.0, '"[]"'), (1, 0.0, '"[]"'), (0, None, loop_near), (1, 0.0, '"[]"')],
+    }
+    for job, rows in evals.items():
+        (tmp_path / job).mkdir(parents=True)
+        (tmp_path / job / "evals.csv").write_text(head + "".join(
+            f"1,{500 * (i + 1)},0.1,{r},{'' if g is None else 0.4 + g},3,0.0,{'' if g is None else g},0.1,{path}\n"
+            for i, (r, g, path) in enumerate(rows)))
+    line = stability([tmp_path], last=4, near=3).splitlines()[2]
+    # losses: seed 0 after evaluations 1 and 3, seed 1 after evaluation 2, of 2 + 2 optimal ones
+    # followed by another; loops starting at move 2 and at move 0 (both within 3 moves, one within 1)
+    assert line == "| terrainB | 2 | 1 | 3 of 4 (75%) | 5 of 40 | 2 (2) | 1 |"
+    assert stability([tmp_path], last=4, near=1).splitlines()[2].endswith("| 2 (1) | 1 |")
+
+
 def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "search.frames=600", "search.seeds=2",
                         "search.first_seed=4", "search.objective=g099_goal1", "search.width=8", "agent.lr=0.004",

@@ -7,12 +7,21 @@ greedy path (min-energy optimal with its energy, reaching with its energy gap, o
 how many greedy evaluations were optimal in all and among the last ``--last``, and the frame of the
 first optimal one; then, per job, one character per evaluation from the middle of the run on
 (``O`` optimal, ``.`` not): whether a path, once found, was held. A trial's name is its directory's.
+
+    python experiments/repaired/trial_rows.py TRIAL_DIR [...] --stability [--last 50] [--near 12]
+
+prints instead, per map over all the jobs given, how settled the greedy path is late in the run:
+how often an optimal evaluation among the last ``--last`` is followed by one that is not, how many
+of the last 20 are optimal, and how the others fail (a loop, and whether it starts within the
+first ``--near`` moves; or a dearer path to the goal).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
+from collections import defaultdict
 from pathlib import Path
 
 from hopper_rl.search import optimal_row
@@ -57,16 +66,60 @@ def report(trials: list[Path], frames: int, last: int) -> str:
     return "\n".join([head, *table, "", "```", *strips, "```"])
 
 
+def loop_start(path: list) -> int | None:
+    """The move at which a greedy path first returns to a cell it visited (None: it never does)."""
+    seen: dict[tuple, int] = {}
+    for i, cell in enumerate(map(tuple, path)):
+        if cell in seen:
+            return seen[cell]
+        seen[cell] = i
+    return None
+
+
+def stability(trials: list[Path], last: int, near: int) -> str:
+    """Per map: ``| map | jobs | final optimal | lost after an optimal evaluation | optimal in the
+    last 20 | not optimal in the last `last`: loops (within the first `near` moves) | dearer paths |``."""
+    maps: dict[str, list[list[dict]]] = defaultdict(list)
+    for trial in trials:
+        for job, rows in job_rows(trial):
+            maps[job.split(", seed ")[0]].append(rows)
+    out = [f"| map | jobs | final optimal | lost after an optimal evaluation (last {last}) | optimal, last 20 | "
+           f"not optimal (last {last}): loops (within {near} moves) | dearer paths |", "|---|---|---|---|---|---|---|"]
+    for name, jobs in maps.items():
+        held = lost = last20 = loops = loops_near = dearer = 0
+        for rows in jobs:
+            window = [optimal_row(r) for r in rows[-last:]]
+            lost += sum(a and not b for a, b in zip(window[:-1], window[1:], strict=True))
+            held += sum(window[:-1])
+            last20 += sum(optimal_row(r) for r in rows[-20:])
+            for r in rows[-last:]:
+                if optimal_row(r):
+                    continue
+                start = loop_start(json.loads(r["path"]))
+                if start is not None:
+                    loops += 1
+                    loops_near += start < near
+                elif r["reached"] == "1":
+                    dearer += 1
+        final = sum(optimal_row(rows[-1]) for rows in jobs)
+        share = f"{lost} of {held} ({lost / held:.0%})" if held else "—"
+        out.append(f"| {name} | {len(jobs)} | {final} | {share} | {last20} of {20 * len(jobs)} | "
+                   f"{loops} ({loops_near}) | {dearer} |")
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("trials", nargs="+", type=Path)
     ap.add_argument("--frames", type=int, default=200_000, help="the trial's frames (search.frames)")
     ap.add_argument("--last", type=int, default=50, help="the late window, in evaluations")
+    ap.add_argument("--stability", action="store_true", help="per map: how settled the late greedy paths are")
+    ap.add_argument("--near", type=int, default=12, help="--stability: a loop 'near the start' begins before this move")
     args = ap.parse_args()
     missing = [str(t) for t in args.trials if not t.is_dir()]
     if missing:
         raise SystemExit(f"error: not a trial directory: {', '.join(missing)}")
-    print(report(args.trials, args.frames, args.last))
+    print(stability(args.trials, args.last, args.near) if args.stability else report(args.trials, args.frames, args.last))
 
 
 if __name__ == "__main__":
