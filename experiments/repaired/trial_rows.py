@@ -119,7 +119,10 @@ def main() -> None:
     missing = [str(t) for t in args.trials if not t.is_dir()]
     if missing:
         raise SystemExit(f"error: not a trial directory: {', '.join(missing)}")
-    print(stability(args.trials, args.last, args.near) if args.stability else report(args.trials, args.frames, args.last))
+    if args.stability:
+        print(stability(args.trials, args.last, args.near))
+    else:
+        print(report(args.trials, args.frames, args.last))
 
 
 if __name__ == "__main__":
