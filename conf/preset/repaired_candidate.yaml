@@ -11,7 +11,9 @@
 # min energy x 10 rivals the goal of 10 (generated 100, the real bodies: objectives.md), where its
 # optimum never sets out. The bar, begun (session 17: 10 seeds x 200 000 frames): min-energy optimal
 # on terrainB in 10 of 10 seeds, on discrete in 10 of 10, on perturb4pct in 7 of 10 (misses the bar;
-# experiments/repaired/README.md, "The bar, begun").
+# experiments/repaired/README.md, "The bar, begun"). With the target copied every 500 updates
+# instead (`agent.target_update_interval=500`, session 18's `t500`) perturb4pct is 10 of 10; kept at
+# 1 000 here until the other six experiments are run with 500.
 # `+preset=repaired` is kept for a configuration that passes it (>= 9 of 10 seeds min-energy
 # optimal on each of the seven experiments). The paper's family is kept: Double DQN +
 # dueling head + PER as Table 2 (+exp=...), an MLP on the paper's `vertices` observation, one
