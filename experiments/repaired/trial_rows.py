@@ -92,8 +92,8 @@ def stability(trials: list[Path], last: int, near: int) -> str:
             lost += sum(a and not b for a, b in zip(window[:-1], window[1:], strict=True))
             held += sum(window[:-1])
             last20 += sum(optimal_row(r) for r in rows[-20:])
-            for r in rows[-last:]:
-                if optimal_row(r):
+            for r, optimal in zip(rows[-last:], window, strict=True):
+                if optimal:
                     continue
                 start = loop_start(json.loads(r["path"]))
                 if start is not None:

@@ -328,39 +328,40 @@ class GroupDQNLoss(DQNLoss):
         return TensorDict(loss=loss)
 
 
-class GroupHardUpdate(HardUpdate):
-    """TorchRL's ``HardUpdate``, stepped once per learning step; copies every
-    ``value_network_update_interval``-th call, as TorchRL's does.
+class IntervalStep:
+    """A target updater whose :meth:`step` acts on every ``value_network_update_interval``-th call
+    (TorchRL's ``HardUpdate`` schedule: calls N, 2N, ...) and otherwise only counts, so the
+    parameter walk of TorchRL's step runs only when it changes something. ``counter`` is the calls
+    since the last update, as ``HardUpdate`` keeps it (checkpoints hold it for either updater)."""
 
-    Override: :meth:`step` runs TorchRL's step (which walks every parameter pair to test whether
-    a copy is due) only on the calls that copy, and otherwise just counts."""
+    counter: int
+    value_network_update_interval: int
 
     def step(self) -> None:
-        if self.counter + 1 >= self.value_network_update_interval:  # TorchRL's step copies on this call
-            super().step()
+        if self.counter + 1 >= self.value_network_update_interval:
+            super().step()  # type: ignore[misc]  (the TorchRL updater this is mixed into)
+            self.counter = 0
         else:
             self.counter += 1
 
 
-class GroupSoftUpdate(SoftUpdate):
+class GroupHardUpdate(IntervalStep, HardUpdate):
+    """TorchRL's ``HardUpdate``, stepped once per learning step; copies every
+    ``value_network_update_interval``-th call, as TorchRL's does (:class:`IntervalStep`: without
+    walking every parameter pair on the calls that do not copy)."""
+
+
+class GroupSoftUpdate(IntervalStep, SoftUpdate):
     """TorchRL's ``SoftUpdate`` (Polyak averaging, ``target <- target + tau (online - target)``),
     applied on every ``value_network_update_interval``-th learning step (CleanRL's ``tau`` with its
     ``target_network_frequency``; an interval of 1 is TorchRL's every-step update, and ``tau = 1``
-    is :class:`GroupHardUpdate`'s copy). ``counter`` counts the calls since the last update, as
-    ``HardUpdate``'s does, so checkpoints hold either updater the same way."""
+    is :class:`GroupHardUpdate`'s copy)."""
 
     def __init__(self, loss_module: Any, *, tau: float | None = None, eps: float | None = None,
                  value_network_update_interval: int = 1) -> None:
         super().__init__(loss_module, tau=tau, eps=eps)  # TorchRL's node carries both; SoftUpdate takes one
         self.value_network_update_interval = int(value_network_update_interval)
         self.counter = 0
-
-    def step(self) -> None:
-        if self.counter + 1 >= self.value_network_update_interval:
-            super().step()
-            self.counter = 0
-        else:
-            self.counter += 1
 
 
 class TransitionFields:
