@@ -32,6 +32,25 @@ def changes_learning(key: str) -> bool:
 TORCHRL_NODES = ("replay.torchrl", "agent.torchrl")
 DERIVED_KEYS = (*TORCHRL_NODES, "replay.samplers")
 
+# Settings added after the checkpoint format (hopper_rl.checkpoint/1) was fixed, each with the value
+# that does what the code did before the key existed (every one was added "off by default"). A
+# checkpoint written before a key existed lacks it; resuming it with the key at this value is not a
+# change (train/checkpoint.py), at any other value it is. tests/test_torchrl_nodes.py checks
+# that each value is still the composed default, so the table cannot drift from conf/.
+ADDED_KEYS: dict[str, Any] = {
+    "agent.dueling_form": "mean",
+    "agent.layers_per_levels": None,
+    "agent.weight_init": "torch",
+    "agent.terminal_mask": True,
+    "agent.prefill_frames": 0,
+    "agent.fourier_octaves": 0,
+    "agent.lr_end": None,
+    "agent.lr_anneal_steps": 0,
+    "agent.value_sweeps": 0,
+    "agent.explore": "uniform",
+    "agent.target_tau": None,
+}
+
 # Group options renamed (issue 23), {group: {old: new}}: the old file stays for one release as an
 # alias that composes to exactly the new option's config; choosing it prints one warning line.
 DEPRECATED_OPTIONS = {"agent": {"fast": "tabular"}, "preset": {"fast": "tabular"}}

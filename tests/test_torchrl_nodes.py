@@ -26,6 +26,7 @@ from hopper_rl.agents import make_actor, make_loss, make_optimizer, make_qnet, m
 from hopper_rl.agents.group import GroupDQNLoss, GroupHardUpdate, GroupSoftUpdate, StackedQNet
 from hopper_rl.agents.nodes import option_for, registered, torchrl_nodes
 from hopper_rl.agents.segment_sampler import SegmentPrioritizedSampler
+from hopper_rl.config import ADDED_KEYS
 from hopper_rl.errors import HopperError
 from hopper_rl.train.checkpoint import config_changes
 from hopper_rl.train.inputs import validate
@@ -191,6 +192,22 @@ def test_a_checkpoint_from_before_the_nodes_resumes_and_a_changed_node_does_not(
     # both with nodes: a node changed by hand is a change, like any other setting
     assert config_changes(current, resolved("agent.torchrl.loss.double_dqn=false")) == [
         "agent.torchrl.loss.double_dqn: True -> False"]
+
+
+@pytest.mark.parametrize("key", sorted(ADDED_KEYS))
+def test_a_checkpoint_from_before_a_key_resumes_at_its_old_value_only(key):
+    # ADDED_KEYS says what the code did before the key existed: it must still be the default ...
+    current = OmegaConf.to_container(compose_cfg(), resolve=True)
+    group, name = key.split(".")
+    value = current[group][name]
+    assert type(value) is type(ADDED_KEYS[key]) and value == ADDED_KEYS[key]
+    old = copy.deepcopy(current)  # a checkpoint's config written before the key existed
+    del old[group][name]
+    assert config_changes(old, current) == []
+    # ... and the key set to anything else is a change the resume refuses
+    other = copy.deepcopy(current)
+    other[group][name] = "changed"
+    assert config_changes(old, other) == [f"{key}: '<absent>' -> 'changed'"]
 
 
 def test_torchrl_s_nodes_stay_out_of_hydra_s_config_store():

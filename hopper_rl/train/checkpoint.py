@@ -34,7 +34,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from hopper_rl.config import DERIVED_KEYS, NOT_LEARNING_KEYS, changes_learning
+from hopper_rl.config import ADDED_KEYS, DERIVED_KEYS, NOT_LEARNING_KEYS, changes_learning
 from hopper_rl.errors import HopperError
 from hopper_rl.safe_load import load_data_only
 from hopper_rl.terrain import Terrain
@@ -106,15 +106,23 @@ def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix[:-1]: node}
 
 
+def _same(x: Any, y: Any) -> bool:
+    return type(x) is type(y) and x == y  # True is not 1, 0 is not None
+
+
 def config_changes(trained: Mapping, current: Mapping) -> list[str]:
     """``key: trained -> current`` for every setting (but :data:`RESUMABLE_CHANGES`) that differs.
     A TorchRL node the trained config lacks (written before the nodes existed) is not a change:
-    its values come from keys compared here (:data:`hopper_rl.config.DERIVED_KEYS`)."""
+    its values come from keys compared here (:data:`hopper_rl.config.DERIVED_KEYS`); nor is a
+    setting added since (:data:`hopper_rl.config.ADDED_KEYS`) at the value that keeps what the
+    code did before it."""
     a, b = _flatten(trained), _flatten(current)
     derived = tuple(f"{key}." for key in DERIVED_KEYS)
     changes = []
     for key in sorted(set(a) | set(b)):
         if not changes_learning(key) or (key not in a and key.startswith(derived)):
+            continue
+        if key not in a and key in ADDED_KEYS and _same(b.get(key), ADDED_KEYS[key]):
             continue
         if a.get(key, "<absent>") != b.get(key, "<absent>"):
             changes.append(f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}")
