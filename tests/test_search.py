@@ -16,6 +16,7 @@ import torch
 import yaml
 from helpers import compose_cfg
 
+from analysis.stats import clopper_pearson, fisher_exact_p
 from hopper_rl.errors import HopperError
 from hopper_rl.search import OBJECTIVES, REACHED_WEIGHT, TRIAL, check_new_trial, job_overrides, late_optimal, score
 
@@ -151,6 +152,44 @@ def test_trial_stability_counts_losses_and_how_paths_fail(tmp_path):
     # followed by another; loops starting at move 2 and at move 0 (both within 3 moves, one within 1)
     assert line == "| terrainB | 2 | 1 | 3 of 4 (75%) | 5 of 40 | 2 (2) | 1 |"
     assert stability([tmp_path], last=4, near=1).splitlines()[2].endswith("| 2 (1) | 1 |")
+
+
+def test_clopper_pearson_gives_the_exact_binomial_interval():
+    # the exact bounds, closed forms: 0 of n and n of n give (1 - 0.975^(1/n)) and its mirror
+    assert clopper_pearson(0, 10) == pytest.approx((0.0, 1 - 0.025 ** (1 / 10)), abs=1e-9)
+    assert clopper_pearson(10, 10) == pytest.approx((0.025 ** (1 / 10), 1.0), abs=1e-9)
+    # scipy.stats.beta.ppf's values (k of n: the 0.025 quantile of Beta(k, n - k + 1), the 0.975 of
+    # Beta(k + 1, n - k); at level 0.9, 0.05 and 0.95)
+    assert clopper_pearson(7, 10) == pytest.approx((0.34755, 0.93326), abs=1e-5)
+    assert clopper_pearson(1, 2) == pytest.approx((0.012579, 0.987421), abs=1e-6)
+    assert clopper_pearson(9, 10, level=0.9) == pytest.approx((0.60584, 0.99488), abs=1e-5)
+    with pytest.raises(ValueError, match="bad counts"):
+        clopper_pearson(3, 2)
+
+
+def test_trial_bar_rows_count_final_paths_per_map_over_trials(tmp_path):
+    sys.path.insert(0, str(ROOT / "experiments" / "repaired"))
+    from trial_rows import bar, rate
+
+    assert [rate(x) for x in (0.0, 1.0, 0.6915, 0.99747, 0.0012)] == ["0", "1", "0.69", "0.997", "0.001"]
+    head = "episode,frames,seconds,reached,energy,steps,discounted_return,energy_gap,value_change,path\n"
+    # (reached, gap) at frames 250, 500, 750, 1000; two trials of one condition on one map, 3 jobs
+    jobs = {"a/terrainB/seed0": [(0, None), (1, 0.0), (1, 0.0), (1, 0.0)],
+            "a/terrainB/seed1": [(0, None), (0, None), (1, 0.0), (1, 0.3)],
+            "b/terrainB/seed2": [(0, None), (0, None), (0, None), (0, None)]}
+    for job, rows in jobs.items():
+        (tmp_path / job).mkdir(parents=True)
+        (tmp_path / job / "evals.csv").write_text(head + "".join(
+            f"1,{250 * (i + 1)},0.1,{r},{'' if g is None else 0.4 + g},3,0.0,{'' if g is None else g},0.1,\"[]\"\n"
+            for i, (r, g) in enumerate(rows)))
+    lines = bar([tmp_path / "a", tmp_path / "b"], frames=1000, against=(0, 10)).splitlines()
+    # final optimal: seed 0 only (1 of 3); first optimal 500 and 750 (median 625); late_optimal
+    # (frames > 750): 1, 0, 0
+    lo, hi = clopper_pearson(1, 3)
+    p = fisher_exact_p(1, 3, 0, 10)
+    assert lines[2] == f"| terrainB | 1 of 3 | {rate(lo)}–{rate(hi)} | {p:.2g} | 625 (500–750) | 0.33 |"
+    with pytest.raises(SystemExit, match="3 of 3 on terrainB have not reached 1001 frames"):
+        bar([tmp_path / "a", tmp_path / "b"], frames=1001, against=(0, 10))
 
 
 def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path):
