@@ -192,6 +192,29 @@ def test_trial_bar_rows_count_final_paths_per_map_over_trials(tmp_path):
         bar([tmp_path / "a", tmp_path / "b"], frames=1001, against=(0, 10))
 
 
+def test_trial_curves_pool_jobs_per_map_and_refuse_mixed_protocols(tmp_path):
+    sys.path.insert(0, str(ROOT / "experiments" / "repaired"))
+    from curves import optimal_share
+
+    head = "episode,frames,seconds,reached,energy,steps,discounted_return,energy_gap,value_change,path\n"
+
+    def job(path: str, rows: list[tuple[int, float | None]], every: int = 500) -> None:
+        (tmp_path / path).mkdir(parents=True)
+        (tmp_path / path / "evals.csv").write_text(head + "".join(
+            f"1,{every * (i + 1)},0.1,{r},{'' if g is None else 0.4 + g},3,0.0,{'' if g is None else g},0.1,\"[]\"\n"
+            for i, (r, g) in enumerate(rows)))
+
+    job("a/terrainB/seed0", [(0, None), (1, 0.0), (1, 0.0)])
+    job("b/terrainB/seed1", [(1, 0.0), (1, 0.2), (1, 0.0)])
+    job("a/discrete/seed0", [(0, None), (0, None), (1, 0.0)])
+    curves = optimal_share([tmp_path / "a", tmp_path / "b"])
+    assert curves["terrainB"] == ([500, 1000, 1500], [0.5, 0.5, 1.0], 2)
+    assert curves["discrete"] == ([500, 1000, 1500], [0.0, 0.0, 1.0], 1)
+    job("c/terrainB/seed2", [(1, 0.0), (1, 0.0), (1, 0.0)], every=1000)
+    with pytest.raises(SystemExit, match="is not evaluated at the frames of"):
+        optimal_share([tmp_path / "a", tmp_path / "c"])
+
+
 def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hopper_rl.search", "search.frames=600", "search.seeds=2",
                         "search.first_seed=4", "search.objective=g099_goal1", "search.width=8", "agent.lr=0.004",
