@@ -19,7 +19,8 @@ reach the goal, so that among trials with no optimal path those that reach the g
 nothing from it enters training. Writes ``trial.json`` (the score, its parts, every job's
 outcome, and beside the score each job's ``late_optimal``: the fraction of its greedy evaluations
 in the last quarter of its frames that were min-energy optimal, :func:`late_optimal`) and, per
-job, the run's usual outputs in ``EXP/seedN/`` of the trial's directory.
+job, the run's usual outputs in ``EXP/seedN/`` of the trial's directory, with its ``.hydra/``
+config and overrides: ``python -m analysis TRIAL/EXP`` reads a map's jobs as it reads a sweep's.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import yaml
 from hydra import compose
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from hopper_rl.cli import closest, continue_hint
 from hopper_rl.errors import HopperError, exit_on_error
@@ -100,11 +101,15 @@ def job_overrides(cfg: DictConfig, task: list[str]) -> list[str]:
     return [*forwarded, *OBJECTIVES[str(s.objective)], *width]
 
 
-def check_new_trial(trial_dir: Path, task: list[str], sweep: bool) -> None:
+def check_new_trial(trial_dir: Path, task: list[str], sweep: bool, resume: bool = False) -> None:
     """Refuse, before anything is trained, a trial that would overwrite a finished one or, in a
     sweep, repeat one: Optuna's seeded samplers draw the same start-up parameters whenever a study
     is continued (same ``hydra.sweeper.storage``) with the same ``sampler.seed``, which would train
-    the same jobs again for no new information."""
+    the same jobs again for no new information. ``resume=true`` on a finished trial trains nothing
+    (each job is finished; a changed setting is refused per job, as for any resume) and only
+    scores it again, from its jobs' own outputs."""
+    if resume and (trial_dir / TRIAL).exists():
+        return
     if (trial_dir / TRIAL).exists():
         raise HopperError(f"{trial_dir} already holds a finished trial ({TRIAL}); give this one its own directory")
     if not sweep:
@@ -116,6 +121,17 @@ def check_new_trial(trial_dir: Path, task: list[str], sweep: bool) -> None:
             raise HopperError(f"this trial's parameters are those of the finished trial {done.parent.name} in "
                               f"{trial_dir.parent}: a study continued with the same sampler seed repeats its "
                               "trials; continue it with another hydra.sweeper.sampler.seed")
+
+
+def write_job_config(job_dir: Path, job_cfg: DictConfig, task: list[str]) -> None:
+    """The job's ``.hydra/config.yaml`` and ``overrides.yaml``, as ``hopper_rl.run`` leaves them: the
+    trial's jobs then read as run directories (``python -m analysis TRIAL/MAP``: figures, Table 3),
+    the task being what ``python -m hopper_rl.run`` with it would train. The trial's ``resume`` is
+    not a job setting (it is excluded from run names likewise)."""
+    hydra_dir = job_dir / ".hydra"
+    hydra_dir.mkdir(parents=True, exist_ok=True)
+    OmegaConf.save(job_cfg, hydra_dir / "config.yaml")
+    OmegaConf.save(OmegaConf.create([o for o in task if o.split("=", 1)[0] != "resume"]), hydra_dir / "overrides.yaml")
 
 
 def score(summaries: list[dict]) -> dict:
@@ -156,7 +172,8 @@ def main(cfg: DictConfig) -> float:
     hc = HydraConfig.get()
     trial_dir = Path(hc.runtime.output_dir)
     overrides = job_overrides(cfg, list(hc.overrides.task))
-    check_new_trial(trial_dir, list(hc.overrides.task), sweep=hc.mode == RunMode.MULTIRUN)
+    check_new_trial(trial_dir, list(hc.overrides.task), sweep=hc.mode == RunMode.MULTIRUN,
+                    resume=bool(cfg.get("resume", False)))
     s = cfg.search
     from hopper_rl.train.inputs import prepare
 
@@ -167,10 +184,11 @@ def main(cfg: DictConfig) -> float:
     jobs_cfg = []
     for name, choice in maps:
         for seed in range(int(s.first_seed), int(s.first_seed) + int(s.seeds)):
-            job_cfg = compose(config_name="config", overrides=[
-                *choice, f"seed={seed}", *overrides, f"collector.total_frames={int(s.frames)}",
-                "record.mode=off", "progress=false"])
+            job_task = [*choice, f"seed={seed}", *overrides, f"collector.total_frames={int(s.frames)}",
+                        "record.mode=off", "progress=false"]
+            job_cfg = compose(config_name="config", overrides=job_task)
             jobs_cfg.append((f"{name}/seed{seed}", job_cfg))
+            write_job_config(trial_dir / name / f"seed{seed}", job_cfg, job_task)
     import torch
 
     from hopper_rl.train.engine import Job, TrainingInterrupted, job_status, train_group

@@ -15,6 +15,7 @@ import pytest
 import torch
 import yaml
 from helpers import compose_cfg
+from omegaconf import OmegaConf
 
 from analysis.stats import clopper_pearson, fisher_exact_p
 from hopper_rl.errors import HopperError
@@ -70,6 +71,8 @@ def test_a_trial_never_overwrites_or_in_a_sweep_repeats_a_finished_one(tmp_path)
     check_new_trial(tmp_path / "20261221-042759-0", ["search.width=64", "agent.lr=0.002"], sweep=True)
     # a single run by hand may train a finished trial's parameters again, in its own directory
     check_new_trial(tmp_path / "20261221-042759-0", ["search.width=64", "agent.lr=0.001"], sweep=False)
+    # resume=true on the finished trial itself only scores it again (its jobs are finished)
+    check_new_trial(tmp_path / "20261221-010831-0", ["agent.lr=0.001"], sweep=False, resume=True)
 
 
 def test_the_report_numbers_trials_in_the_order_they_ran_across_launches(tmp_path):
@@ -246,6 +249,18 @@ def test_a_trial_trains_its_seeds_and_maps_as_one_group_and_scores_them(tmp_path
     assert len(paths) == 3  # three maps
     generated = torch.load(tmp_path / names[4] / "checkpoint.pt", weights_only=True)["config"]["terrain"]
     assert (generated["_target_"], generated["index"]) == ("hopper_rl.terrain.generated", 3)
+    # each job reads as a run directory, as hopper_rl.run's would (analysis: figures, Table 3): its
+    # config the checkpoint's, its overrides the ones python -m hopper_rl.run would train it with
+    from analysis.load import collect
+
+    col = collect(tmp_path / "terrainB")
+    assert [run.seed for run in col.runs] == [4, 5] and not col.problems
+    for run in col.runs:
+        trained = torch.load(run.path / "checkpoint.pt", weights_only=True)["config"]
+        assert OmegaConf.to_container(run.config, resolve=True)["agent"] == trained["agent"]
+        assert run.overrides[:2] == ["+exp=terrainB", f"seed={run.seed}"] and "agent.lr=0.004" in run.overrides
+        assert run.overrides[-3:] == ["collector.total_frames=600", "record.mode=off", "progress=false"]
+    assert len({run.condition for run in col.runs}) == 1  # the seed is the replicate, not the condition
 
 
 def test_an_interrupted_trial_says_how_to_continue_and_resumes_to_its_frames(tmp_path):
@@ -277,6 +292,13 @@ def test_an_interrupted_trial_says_how_to_continue_and_resumes_to_its_frames(tmp
     assert evals.read_text().startswith(before)
     trial = json.loads((tmp_path / TRIAL).read_text())
     assert trial["jobs"] == 2 and not any(o.startswith("resume") for o in trial["overrides"]), trial
+    # resume=true on the finished trial trains nothing and scores it again from the same outputs
+    finished = evals.read_text()
+    r = subprocess.run([*cmd, "resume=true"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert evals.read_text() == finished and json.loads((tmp_path / TRIAL).read_text()) == trial
+    assert json.loads((tmp_path / "terrainB/seed0/summary.json").read_text())["resumes"] == 1
+    assert "resume=true" not in (tmp_path / "terrainB/seed0/.hydra/overrides.yaml").read_text()
 
 
 def test_a_bad_trial_setting_is_one_line_and_exit_2(tmp_path):
