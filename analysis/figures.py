@@ -9,6 +9,7 @@ the same run look alike.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -33,6 +34,12 @@ def rgb(c: tuple[int, int, int]) -> tuple[float, float, float]:
 def terrain_of(run: Run) -> Terrain:
     """The run's terrain, rebuilt from its composed config (same generator, seed and perturbation)."""
     return make_terrain(run.config.terrain)
+
+
+def _title(ax: plt.Axes, title: str, width: int = 100) -> None:
+    # a condition is its overrides, which can run to hundreds of characters (a search trial's):
+    # wrapped, so that the figure is as wide as its axes, not as its title
+    ax.set_title("\n".join(textwrap.fill(line, width) for line in title.splitlines()), fontsize=9)
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
@@ -71,7 +78,7 @@ def fig_levels(terrain: Terrain, path: Path, title: str) -> Path:
     swatches = [Patch(color=_swatch_colour(terrain.levels, int(lv)), label=f"level {int(lv)}") for lv in levels]
     handles, _ = ax.get_legend_handles_labels()
     ax.legend(handles=handles + swatches, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
-    ax.set_title(title, fontsize=9)
+    _title(ax, title)
     return _save(fig, path)
 
 
@@ -91,7 +98,7 @@ def fig_terrain3d(terrain: Terrain, path: Path, title: str) -> Path:
     ax.set_ylabel("y")
     ax.set_zlabel("altitude" if terrain.altitude is not None else "level")
     ax.invert_yaxis()  # row 0 at the back, as on the level map
-    ax.set_title(title, fontsize=9)
+    _title(ax, title)
     return _save(fig, path)
 
 
@@ -116,7 +123,7 @@ def fig_paths(terrain: Terrain, runs: list[Run], path: Path, title: str) -> Path
                 label=f"seed {run.seed}: {'reaches' if g['reached'] else 'fails'}, energy {energy}, "
                       f"{g['steps']} steps")
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
-    ax.set_title(title, fontsize=9)
+    _title(ax, title)
     return _save(fig, path)
 
 
@@ -210,7 +217,7 @@ def fig_episode_metric(runs: list[Run], column: str, ylabel: str, path: Path, ti
         ax.axhline(optimum, color=rgb(C.GOAL_COLOUR), lw=1.0, ls="--", label=f"min-energy path: {optimum:g} steps")
     ax.set_xlabel("episode")
     ax.set_ylabel(f"{ylabel}\n(rolling median of {window} episodes)")
-    ax.set_title(title, fontsize=9)
+    _title(ax, title)
     if not n:
         ax.text(0.5, 0.5, "no finished episodes", transform=ax.transAxes, ha="center")
     tax = fig.add_subplot(grid[0, cols - 2:] if cols > 2 else grid[0, -1])
@@ -279,7 +286,7 @@ def fig_energy_gap(runs: list[Run], path: Path, title: str) -> Path:
     ax.axhline(0.0, color="k", lw=0.8, ls="--")
     ax.set_ylabel("energy gap to oracle")
     ax.set_yscale("symlog", linthresh=0.05)
-    ax.set_title(title, fontsize=9)
+    _title(ax, title)
     if any_gap:
         ax.legend(fontsize=7, ncols=min(len(runs), 5))
     else:
