@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from trial_rows import by_map  # noqa: E402
 
+from hopper_rl.config import PAPER_EXPERIMENTS  # noqa: E402
 from hopper_rl.search import optimal_row  # noqa: E402
 
 
@@ -57,7 +58,9 @@ def main() -> None:
     if missing:
         raise SystemExit(f"error: not a trial directory: {', '.join(missing)}")
     curves = {name: optimal_share(dirs) for name, dirs in args.conditions}
-    maps = sorted({m for per_map in curves.values() for m in per_map})
+    # the paper's order first (PAPER_EXPERIMENTS), other maps (generated ones) after, by name
+    order = {name: i for i, name in enumerate(PAPER_EXPERIMENTS)}
+    maps = sorted({m for per_map in curves.values() for m in per_map}, key=lambda m: (order.get(m, len(order)), m))
     fig, axes = plt.subplots(1, len(maps), figsize=(4 * len(maps), 3.2), sharey=True, squeeze=False)
     for ax, m in zip(axes[0], maps, strict=True):
         for name, per_map in curves.items():
