@@ -131,7 +131,12 @@ def write_job_config(job_dir: Path, job_cfg: DictConfig, task: list[str]) -> Non
     hydra_dir = job_dir / ".hydra"
     hydra_dir.mkdir(parents=True, exist_ok=True)
     OmegaConf.save(job_cfg, hydra_dir / "config.yaml")
-    OmegaConf.save(OmegaConf.create([o for o in task if o.split("=", 1)[0] != "resume"]), hydra_dir / "overrides.yaml")
+    OmegaConf.save(OmegaConf.create(without_resume(task)), hydra_dir / "overrides.yaml")
+
+
+def without_resume(overrides: list[str]) -> list[str]:
+    """The overrides but ``resume``: how a trial was run is not one of its settings."""
+    return [o for o in overrides if o.split("=", 1)[0] != "resume"]
 
 
 def score(summaries: list[dict]) -> dict:
@@ -160,7 +165,12 @@ def late_optimal(evals_csv: Path, frames: int, late: float = LATE) -> float | No
     while this fraction tells them apart."""
     if not evals_csv.is_file():
         return None
-    rows = [r for r in csv.DictReader(evals_csv.open()) if int(r["frames"]) > (1 - late) * frames]
+    return late_optimal_of(list(csv.DictReader(evals_csv.open())), frames, late)
+
+
+def late_optimal_of(rows: list[dict], frames: int, late: float = LATE) -> float | None:
+    """:func:`late_optimal` of ``evals.csv`` rows already read; None without rows that late."""
+    rows = [r for r in rows if int(r["frames"]) > (1 - late) * frames]
     if not rows:
         return None
     return sum(map(optimal_row, rows)) / len(rows)
@@ -210,7 +220,7 @@ def main(cfg: DictConfig) -> float:
     known = [v for v in late if v is not None]
     write_json(trial_dir / TRIAL, {
         # the trial's settings: how it was run (resume=true) is not one of them
-        **result, "overrides": [o for o in overrides if o.split("=", 1)[0] != "resume"], "frames": int(s.frames),
+        **result, "overrides": without_resume(overrides), "frames": int(s.frames),
         "late_optimal_rate": sum(known) / len(known) if known else None,
         "per_job": [{"job": name, "reached": bool(x["greedy"]["reached"]), "optimal": bool(x["optimal"]),
                      "energy": x["greedy"]["energy"], "first_success": x["first_success"], "late_optimal": v}

@@ -38,7 +38,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # analysis/, beside hopper_rl
 
 from analysis.stats import clopper_pearson, fisher_exact_p  # noqa: E402
-from hopper_rl.search import late_optimal, optimal_row  # noqa: E402
+from hopper_rl.search import late_optimal_of, optimal_row  # noqa: E402
 
 
 def thousands(n: int) -> str:
@@ -53,13 +53,19 @@ def final_path(row: dict) -> str:
     return "does not reach the goal"
 
 
-def job_rows(trial: Path) -> list[tuple[str, list[dict]]]:
+def read_jobs(trial: Path) -> list[tuple[Path, list[dict]]]:
+    """Each job's ``evals.csv`` (``TRIAL/MAP/seedS/``) and its rows, jobs without a row left out."""
     jobs = []
     for evals in sorted(trial.glob("*/seed*/evals.csv")):
         rows = list(csv.DictReader(evals.open()))
         if rows:
-            jobs.append((f"{evals.parent.parent.name}, seed {evals.parent.name.removeprefix('seed')}", rows))
+            jobs.append((evals, rows))
     return jobs
+
+
+def job_rows(trial: Path) -> list[tuple[str, list[dict]]]:
+    return [(f"{evals.parent.parent.name}, seed {evals.parent.name.removeprefix('seed')}", rows)
+            for evals, rows in read_jobs(trial)]
 
 
 def report(trials: list[Path], frames: int, last: int) -> str:
@@ -83,10 +89,8 @@ def report(trials: list[Path], frames: int, last: int) -> str:
 def by_map(trials: list[Path]) -> dict[str, list[tuple[Path, list[dict]]]]:
     maps: dict[str, list[tuple[Path, list[dict]]]] = defaultdict(list)
     for trial in trials:
-        for evals in sorted(trial.glob("*/seed*/evals.csv")):
-            rows = list(csv.DictReader(evals.open()))
-            if rows:
-                maps[evals.parent.parent.name].append((evals, rows))
+        for evals, rows in read_jobs(trial):
+            maps[evals.parent.parent.name].append((evals, rows))
     return maps
 
 
@@ -153,7 +157,7 @@ def bar(trials: list[Path], frames: int, against: tuple[int, int]) -> str:
                         for _, rows in jobs if any(optimal_row(r) for r in rows))
         first = (f"{thousands(round(statistics.median(firsts)))} ({thousands(firsts[0])}–{thousands(firsts[-1])})"
                  if firsts else "—")
-        late = [late_optimal(evals, frames) for evals, _ in jobs]
+        late = [late_optimal_of(rows, frames) for _, rows in jobs]
         out.append(f"| {name} | {k} of {n} | {rate(lo)}–{rate(hi)} | {fisher_exact_p(k, n, *against):.2g} | "
                    f"{first} | {statistics.fmean(late):.2f} |")
     return "\n".join(out)
