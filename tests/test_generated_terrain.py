@@ -62,6 +62,6 @@ def test_bad_settings_are_one_line_errors(override, words):
 
 def test_generated_maps_train_as_one_vectorised_group():
     # their configs differ only in the map, so hydra/launcher=vectorized groups them together
-    a, b = (compose_cfg("+exp=generated", f"terrain.index={i}", "+preset=repaired_candidate") for i in (0, 3))
+    a, b = (compose_cfg("+exp=generated", f"terrain.index={i}", "+preset=repaired") for i in (0, 3))
     assert group_key(a) == group_key(b)
     assert prepare(a).terrain.name.startswith("test0-")

@@ -1,6 +1,6 @@
-"""+preset=repaired_candidate (issue 22 §4's candidate): it is the search trial that was run for it, its
-objective's exact optimum is the min-energy route on every shipped experiment (the oracle's check),
-it stays inside the paper's family, and the engine trains it."""
+"""+preset=repaired (issue 22 §4) and the candidate it came from: each is the search trial that was run
+for it, its objective's exact optimum is the min-energy route on every shipped experiment (the
+oracle's check), it stays inside the paper's family, and the engine trains it."""
 
 from __future__ import annotations
 
@@ -18,24 +18,29 @@ from hopper_rl.train.engine import check_supported, train
 from hopper_rl.train.inputs import validate
 
 SEVEN = PAPER_EXPERIMENTS
-# the trial experiments/repaired/README.md reports ("The Fourier candidate"): hopper_rl.search with
-# search.objective=g099x10 search.width=256 and these overrides
-TRIAL = ["agent.fourier_octaves=6", "agent.optimizer=adam", "agent.lr=0.0005", "agent.target_update_interval=1000",
-         "agent.batch_size=64", "env.start_mode=random", "env.max_steps=100", "eval.max_steps=1000",
-         "agent.eps_anneal_steps=30000", "agent.lr_end=0.0", "agent.lr_anneal_steps=200000",
-         "replay.size=200000"]  # p25, p26 (p14 .. p18 and p20 with g098x10; p8 .. p13 without the last)
+PRESETS = ("repaired", "repaired_candidate")
+# the trials experiments/repaired/README.md reports: hopper_rl.search with search.objective=g099x10
+# search.width=256 and these overrides, the target period apart
+TRIAL = ["agent.fourier_octaves=6", "agent.optimizer=adam", "agent.lr=0.0005", "agent.batch_size=64",
+         "env.start_mode=random", "env.max_steps=100", "eval.max_steps=1000", "agent.eps_anneal_steps=30000",
+         "agent.lr_end=0.0", "agent.lr_anneal_steps=200000", "replay.size=200000"]
+TARGET = {"repaired": 500,  # `t500`, the bar's tables on the seven experiments (sessions 18-20)
+          "repaired_candidate": 1000}  # p25, p26 and "The bar, begun" (p14 .. p18 and p20 with g098x10)
 
 
+@pytest.mark.parametrize("preset", PRESETS)
 @pytest.mark.parametrize("exp", ["discrete", "terrainB"])
-def test_the_preset_is_the_search_trial_that_was_run(exp):
-    preset = compose_cfg(f"+exp={exp}", "+preset=repaired_candidate")
-    trial = compose_cfg(f"+exp={exp}", *TRIAL, *OBJECTIVES["g099x10"], "agent.hidden=[256,256]")
-    assert OmegaConf.to_container(preset, resolve=True) == OmegaConf.to_container(trial, resolve=True)
+def test_the_preset_is_the_search_trial_that_was_run(exp, preset):
+    composed = compose_cfg(f"+exp={exp}", f"+preset={preset}")
+    trial = compose_cfg(f"+exp={exp}", *TRIAL, f"agent.target_update_interval={TARGET[preset]}",
+                        *OBJECTIVES["g099x10"], "agent.hidden=[256,256]")
+    assert OmegaConf.to_container(composed, resolve=True) == OmegaConf.to_container(trial, resolve=True)
 
 
 @pytest.mark.parametrize("exp", SEVEN)
 def test_the_preset_keeps_the_papers_family_and_its_objectives_optimum_is_the_min_energy_route(exp):
-    cfg = compose_cfg(f"+exp={exp}", "+preset=repaired_candidate")
+    # (the candidate differs from it in the target period only: the test above)
+    cfg = compose_cfg(f"+exp={exp}", "+preset=repaired")
     validate(cfg)
     check_supported(cfg)
     paper = compose_cfg(f"+exp={exp}")
@@ -52,7 +57,7 @@ def test_the_preset_keeps_the_papers_family_and_its_objectives_optimum_is_the_mi
 
 
 def test_the_engine_trains_the_preset(tmp_path):
-    cfg = compose_cfg(*TINY, "+preset=repaired_candidate", "agent.hidden=[16,16]", "collector.total_frames=300",
+    cfg = compose_cfg(*TINY, "+preset=repaired", "agent.hidden=[16,16]", "collector.total_frames=300",
                       "agent.learning_starts=50", "eval.every_frames=100")
     s = train(cfg, tmp_path)
     # learning starts at max(learning_starts, batch 64) = 64 stored frames: updates 64..300

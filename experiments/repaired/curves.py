@@ -61,17 +61,24 @@ def main() -> None:
     # the paper's order first (PAPER_EXPERIMENTS), other maps (generated ones) after, by name
     order = {name: i for i, name in enumerate(PAPER_EXPERIMENTS)}
     maps = sorted({m for per_map in curves.values() for m in per_map}, key=lambda m: (order.get(m, len(order)), m))
-    fig, axes = plt.subplots(1, len(maps), figsize=(4 * len(maps), 3.2), sharey=True, squeeze=False)
-    for ax, m in zip(axes[0], maps, strict=True):
+    # at most four panels a row, so that seven maps stay readable; one colour per condition on every panel
+    cols = min(4, len(maps))
+    rows = -(-len(maps) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), sharey=True, squeeze=False)
+    colour = {name: f"C{i}" for i, name in enumerate(curves)}
+    for ax, m in zip(axes.flat, maps, strict=False):
         for name, per_map in curves.items():
             if m in per_map:
                 frames, share, n = per_map[m]
-                ax.plot([f / 1000 for f in frames], share, lw=1.2,
+                ax.plot([f / 1000 for f in frames], share, lw=1.2, color=colour[name],
                         label=f"{name}: {round(share[-1] * n)} of {n} at the end")
         ax.axhline(0.9, color="grey", lw=0.6, ls=":")  # the bar: 9 of 10
         ax.set(title=m, xlabel="frames (thousands)", ylim=(-0.02, 1.02))
         ax.legend(fontsize=7, loc="upper left")
-    axes[0][0].set_ylabel("seeds min-energy optimal (share)")
+    for ax in axes.flat[len(maps):]:
+        ax.set_visible(False)
+    for row in axes:
+        row[0].set_ylabel("seeds min-energy optimal (share)")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
